@@ -1,0 +1,264 @@
+//! Discretisation of a transfer function into a sampled plant with an integer dead time.
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlantError, Result, check_dt};
+use crate::expm::{expm, solve};
+use crate::tf::{StateSpace, TransferFunction};
+
+/// How the rational part is discretised.
+///
+/// ```
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// let g = TransferFunction::new(&[1.0], &[1.0, 1.0])?;
+/// let zoh = DiscretePlant::new(&g, 0.1, Discretisation::Zoh, DelayRounding::Exact)?;
+/// let tustin = DiscretePlant::new(&g, 0.1, Discretisation::Tustin, DelayRounding::Exact)?;
+/// assert!(zoh.feedthrough() == 0.0 && tustin.feedthrough() > 0.0);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Discretisation {
+    /// Exact zero-order hold: `[[A_d, B_d], [0, I]] = exp([[A, B], [0, 0]] Δt)` (scipy's `zoh`).
+    #[default]
+    Zoh,
+    /// Bilinear (Tustin) transform `s = (2/Δt)(z − 1)/(z + 1)` (scipy's `bilinear`):
+    /// `A_d = (I − AΔt/2)⁻¹(I + AΔt/2)`, `B_d = (I − AΔt/2)⁻¹BΔt`, `C_d = C(I − AΔt/2)⁻¹`,
+    /// `D_d = D + C(I − AΔt/2)⁻¹BΔt/2`.
+    Tustin,
+}
+
+/// What to do with a dead time that is not a whole number of samples.
+///
+/// ```
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, PlantError, TransferFunction};
+/// let g = TransferFunction::new(&[1.0], &[1.0, 1.0])?.with_dead_time(2.4)?;
+/// let exact = DiscretePlant::new(&g, 1.0, Discretisation::Zoh, DelayRounding::Exact);
+/// assert!(matches!(exact, Err(PlantError::FractionalDeadTime { .. })));
+/// let rounded = DiscretePlant::new(&g, 1.0, Discretisation::Zoh, DelayRounding::Nearest)?;
+/// assert_eq!(rounded.delay_samples(), 2);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DelayRounding {
+    /// `θ/Δt` must be an integer (within `1e-9` relative); otherwise an error.
+    #[default]
+    Exact,
+    /// Round `θ/Δt` to the nearest integer.
+    Nearest,
+}
+
+/// A sampled SISO plant `x_{n+1} = A_d x_n + B_d w_n`, `y_n = C_d x_n + D_d w_n`, whose input `w_n`
+/// is the control delayed by `d` whole samples: `w_n = u_{n−d}`.
+///
+/// The matrices are stored row-major in plain vectors so that the closed-loop hot loop can run
+/// without faer's dispatch; [`DiscretePlant::a_matrix`] returns a faer copy.
+///
+/// ```
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// // First order, τ = 2, K = 3, Δt = 1: a = e^{−1/2}, b = K (1 − a).
+/// let g = TransferFunction::new(&[3.0], &[2.0, 1.0])?;
+/// let p = DiscretePlant::new(&g, 1.0, Discretisation::Zoh, DelayRounding::Exact)?;
+/// let a = (-0.5f64).exp();
+/// assert!((p.a()[0] - a).abs() < 1e-15);
+/// assert!((p.b()[0] * p.c()[0] - 3.0 * (1.0 - a)).abs() < 1e-14);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiscretePlant {
+    n: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    d: f64,
+    delay: usize,
+    dt: f64,
+}
+
+impl DiscretePlant {
+    /// Discretises `tf` at sampling interval `dt` with the chosen method and delay rounding.
+    pub fn new(tf: &TransferFunction, dt: f64, method: Discretisation, rounding: DelayRounding) -> Result<Self> {
+        let dt = check_dt(dt)?;
+        let delay = delay_samples(tf.dead_time(), dt, rounding)?;
+        let ss = tf.state_space();
+        let (ad, bd, cd, dd) = match method {
+            Discretisation::Zoh => zoh(&ss, dt)?,
+            Discretisation::Tustin => tustin(&ss, dt)?,
+        };
+        let n = ss.order();
+        Ok(Self {
+            n,
+            a: (0..n * n).map(|k| ad[(k / n.max(1), k % n.max(1))]).collect(),
+            b: (0..n).map(|i| bd[(i, 0)]).collect(),
+            c: (0..n).map(|j| cd[(0, j)]).collect(),
+            d: dd,
+            delay,
+            dt,
+        })
+    }
+
+    /// Builds a plant directly from discrete matrices (`a` row-major `n × n`, `b`, `c` of length `n`).
+    ///
+    /// ```
+    /// // y_{n} = 0.5 y_{n-1} + u_{n-1}: a pure first-order difference equation.
+    /// let p = pid_plant::DiscretePlant::from_matrices(vec![0.5], vec![1.0], vec![1.0], 0.0, 0, 1.0)?;
+    /// assert_eq!(p.order(), 1);
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn from_matrices(a: Vec<f64>, b: Vec<f64>, c: Vec<f64>, d: f64, delay: usize, dt: f64) -> Result<Self> {
+        let dt = check_dt(dt)?;
+        let n = b.len();
+        if a.len() != n * n || c.len() != n {
+            return Err(PlantError::InvalidParameter {
+                name: "matrix length",
+                value: a.len() as f64,
+                expected: "a of length n², b and c of length n",
+            });
+        }
+        for (index, &value) in a.iter().chain(&b).chain(&c).chain(core::iter::once(&d)).enumerate() {
+            if !value.is_finite() {
+                return Err(PlantError::NonFiniteCoefficient { which: "state-space", index, value });
+            }
+        }
+        Ok(Self { n, a, b, c, d, delay, dt })
+    }
+
+    /// Number of states.
+    pub fn order(&self) -> usize {
+        self.n
+    }
+    /// `A_d`, row-major.
+    pub fn a(&self) -> &[f64] {
+        &self.a
+    }
+    /// `B_d`.
+    pub fn b(&self) -> &[f64] {
+        &self.b
+    }
+    /// `C_d`.
+    pub fn c(&self) -> &[f64] {
+        &self.c
+    }
+    /// `D_d` (0 for exact ZOH of a strictly proper plant).
+    pub fn feedthrough(&self) -> f64 {
+        self.d
+    }
+    /// Dead time in whole samples, `d`.
+    pub fn delay_samples(&self) -> usize {
+        self.delay
+    }
+    /// Sampling interval `Δt` in seconds.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// `A_d` as a faer matrix.
+    pub fn a_matrix(&self) -> Mat<f64> {
+        Mat::from_fn(self.n, self.n, |i, j| self.a[i * self.n + j])
+    }
+
+    /// Discrete DC gain `C (I − A_d)⁻¹ B + D`; `None` if `I − A_d` is singular (integrator).
+    pub fn dc_gain(&self) -> Option<f64> {
+        let n = self.n;
+        let m = Mat::from_fn(n, n, |i, j| f64::from(u8::from(i == j)) - self.a[i * n + j]);
+        let b = Mat::from_fn(n, 1, |i, _| self.b[i]);
+        let x = solve(&m, b, "dc gain").ok()?;
+        Some((0..n).map(|i| self.c[i] * x[(i, 0)]).sum::<f64>() + self.d)
+    }
+
+    /// Open-loop response to an input sequence `u` (the delay included), starting at rest.
+    ///
+    /// Allocates its output; for repeated simulation use [`crate::ClosedLoop`].
+    ///
+    /// ```
+    /// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+    /// let g = TransferFunction::new(&[2.0], &[1.0, 1.0])?.with_dead_time(3.0)?;
+    /// let p = DiscretePlant::new(&g, 1.0, Discretisation::Zoh, DelayRounding::Exact)?;
+    /// let y = p.simulate(&[1.0; 50]);
+    /// assert_eq!(y[3], 0.0); // the step has not arrived yet (and ZOH has no feedthrough)
+    /// assert!((y[49] - 2.0).abs() < 1e-9);
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn simulate(&self, u: &[f64]) -> Vec<f64> {
+        let mut x = vec![0.0; self.n];
+        let mut tmp = vec![0.0; self.n];
+        let mut y = Vec::with_capacity(u.len());
+        for k in 0..u.len() {
+            let w = if k >= self.delay { u[k - self.delay] } else { 0.0 };
+            y.push(self.output(&x, w));
+            self.advance(&mut x, &mut tmp, w);
+        }
+        y
+    }
+
+    /// `y = C x + D w`.
+    #[inline]
+    pub(crate) fn output(&self, x: &[f64], w: f64) -> f64 {
+        let mut y = self.d * w;
+        for (c, x) in self.c.iter().zip(x) {
+            y += c * x;
+        }
+        y
+    }
+
+    /// `x ← A x + B w`, using `tmp` (length `n`) as scratch.
+    #[inline]
+    pub(crate) fn advance(&self, x: &mut [f64], tmp: &mut [f64], w: f64) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            let mut acc = self.b[i] * w;
+            for (a, x) in row.iter().zip(x.iter()) {
+                acc += a * x;
+            }
+            tmp[i] = acc;
+        }
+        x.copy_from_slice(tmp);
+    }
+}
+
+pub(crate) fn delay_samples(theta: f64, dt: f64, rounding: DelayRounding) -> Result<usize> {
+    let samples = theta / dt;
+    let nearest = samples.round();
+    match rounding {
+        DelayRounding::Nearest => Ok(nearest as usize),
+        DelayRounding::Exact if (samples - nearest).abs() <= 1e-9 * samples.max(1.0) => Ok(nearest as usize),
+        DelayRounding::Exact => Err(PlantError::FractionalDeadTime { dead_time: theta, dt, samples }),
+    }
+}
+
+type Discrete = (Mat<f64>, Mat<f64>, Mat<f64>, f64);
+
+fn zoh(ss: &StateSpace, dt: f64) -> Result<Discrete> {
+    let n = ss.order();
+    // exp([[A, B], [0, 0]] Δt) = [[A_d, B_d], [0, 1]].
+    let m = Mat::from_fn(n + 1, n + 1, |i, j| {
+        if i < n && j < n {
+            ss.a[(i, j)] * dt
+        } else if i < n {
+            ss.b[(i, 0)] * dt
+        } else {
+            0.0
+        }
+    });
+    let e = expm(m.as_ref())?;
+    let ad = Mat::from_fn(n, n, |i, j| e[(i, j)]);
+    let bd = Mat::from_fn(n, 1, |i, _| e[(i, n)]);
+    Ok((ad, bd, ss.c.clone(), ss.d))
+}
+
+fn tustin(ss: &StateSpace, dt: f64) -> Result<Discrete> {
+    let n = ss.order();
+    let h = dt / 2.0;
+    let ident = |i: usize, j: usize| f64::from(u8::from(i == j));
+    let lhs = Mat::from_fn(n, n, |i, j| ident(i, j) - h * ss.a[(i, j)]);
+    // Solve for [ (I + AΔt/2) | BΔt ] and for Cᵀ through the transpose.
+    let rhs = Mat::from_fn(n, n + 1, |i, j| if j < n { ident(i, j) + h * ss.a[(i, j)] } else { ss.b[(i, 0)] * dt });
+    let x = solve(&lhs, rhs, "Tustin (a pole at s = 2/Δt)")?;
+    let ad = Mat::from_fn(n, n, |i, j| x[(i, j)]);
+    let bd = Mat::from_fn(n, 1, |i, _| x[(i, n)]);
+    let lhs_t = Mat::from_fn(n, n, |i, j| lhs[(j, i)]);
+    let ct = solve(&lhs_t, Mat::from_fn(n, 1, |i, _| ss.c[(0, i)]), "Tustin output map")?;
+    let cd = Mat::from_fn(1, n, |_, j| ct[(j, 0)]);
+    let dd = ss.d + (0..n).map(|j| ct[(j, 0)] * ss.b[(j, 0)]).sum::<f64>() * h;
+    Ok((ad, bd, cd, dd))
+}

@@ -1,0 +1,144 @@
+//! The one error type of this crate.
+
+/// Everything that can go wrong when building or running a plant, a controller or a loop.
+///
+/// Every variant carries the offending value, so a message is enough to find the mistake.
+///
+/// ```
+/// use pid_plant::{PlantError, TransferFunction};
+/// let err = TransferFunction::new(&[1.0], &[0.0, 1.0]).unwrap_err();
+/// assert!(matches!(err, PlantError::ZeroLeadingDenominator));
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlantError {
+    /// A coefficient list was empty.
+    #[error("the {which} has no coefficients")]
+    EmptyCoefficients {
+        /// `"numerator"` or `"denominator"`.
+        which: &'static str,
+    },
+    /// A coefficient was NaN or infinite.
+    #[error("{which} coefficient {index} is not finite: {value}")]
+    NonFiniteCoefficient {
+        /// `"numerator"` or `"denominator"`.
+        which: &'static str,
+        /// Position in the list (descending powers of `s`).
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// The highest-power denominator coefficient is zero.
+    #[error("the leading denominator coefficient is zero (strip leading zeros or fix the model)")]
+    ZeroLeadingDenominator,
+    /// The numerator has a higher degree than the denominator.
+    #[error("improper transfer function: numerator degree {num_degree} > denominator degree {den_degree}")]
+    ImproperTransferFunction {
+        /// Degree of the numerator.
+        num_degree: usize,
+        /// Degree of the denominator.
+        den_degree: usize,
+    },
+    /// The dead time was negative or not finite.
+    #[error("dead time must be finite and >= 0, got {value}")]
+    InvalidDeadTime {
+        /// The value found.
+        value: f64,
+    },
+    /// The dead time is not a whole number of samples and rounding was not asked for.
+    #[error(
+        "dead time {dead_time} s is {samples} samples of {dt} s, not a whole number (ask for DelayRounding::Nearest)"
+    )]
+    FractionalDeadTime {
+        /// Dead time in seconds.
+        dead_time: f64,
+        /// Sampling interval in seconds.
+        dt: f64,
+        /// `dead_time / dt`.
+        samples: f64,
+    },
+    /// The sampling interval was not a positive finite number.
+    #[error("sampling interval must be finite and > 0, got {value}")]
+    InvalidSamplingInterval {
+        /// The value found.
+        value: f64,
+    },
+    /// Saturation limits that are not finite or not ordered.
+    #[error("saturation needs finite u_min < u_max, got [{min}, {max}]")]
+    InvalidSaturation {
+        /// Lower limit.
+        min: f64,
+        /// Upper limit.
+        max: f64,
+    },
+    /// A controller gain that is negative or not finite.
+    #[error("gain {name} must be finite and >= 0, got {value}")]
+    InvalidGain {
+        /// Which gain (`"kp"`, `"ti"`, `"td"`, `"ki"`, `"kd"`).
+        name: &'static str,
+        /// The value found.
+        value: f64,
+    },
+    /// The integral time of the ideal form was `<= 0` (it divides).
+    #[error("integral time ti must be finite and > 0 in the ideal form, got {value}")]
+    InvalidIntegralTime {
+        /// The value found.
+        value: f64,
+    },
+    /// A simulation horizon of zero samples.
+    #[error("the horizon K must be at least one sample")]
+    ZeroHorizon,
+    /// A gain box with a lower bound above the upper bound, or a non-finite bound.
+    #[error("gain box dimension {dim} needs finite lo <= hi, got [{lo}, {hi}]")]
+    InvalidGainBox {
+        /// Dimension index (0 = kp, 1 = ti, 2 = td).
+        dim: usize,
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
+    /// Any other numeric parameter outside its domain.
+    #[error("parameter {name} = {value} is invalid: expected {expected}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// The value found.
+        value: f64,
+        /// What was expected, in words.
+        expected: &'static str,
+    },
+    /// The discrete plant has direct feedthrough and no dead time, so `y_n` would depend on `u_n`.
+    #[error("algebraic loop: the discrete plant has feedthrough (D = {d}) and no dead time")]
+    AlgebraicLoop {
+        /// The feedthrough term.
+        d: f64,
+    },
+    /// The closed loop blew up: the output became non-finite or exceeded the divergence bound.
+    #[error("the closed loop diverged at sample {sample}: y = {value}")]
+    Diverged {
+        /// First sample at which the bound was exceeded.
+        sample: usize,
+        /// The output value found there.
+        value: f64,
+    },
+    /// A model reduction (half rule) that this crate does not support for the given plant.
+    #[error("cannot reduce the model: {reason}")]
+    NotReducible {
+        /// Why not.
+        reason: &'static str,
+    },
+    /// A linear solve met a singular matrix (e.g. Tustin with a pole at `s = 2/Δt`).
+    #[error("singular matrix in {context}")]
+    Singular {
+        /// Where it happened.
+        context: &'static str,
+    },
+}
+
+/// Shorthand for `Result<T, PlantError>`.
+pub type Result<T> = core::result::Result<T, PlantError>;
+
+pub(crate) fn check_dt(dt: f64) -> Result<f64> {
+    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }) }
+}

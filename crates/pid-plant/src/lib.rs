@@ -1,0 +1,75 @@
+//! # pid-plant
+//!
+//! Plants, discrete PID controllers and closed-loop simulation for PID tuning — exact, fast,
+//! and with a clear error for anything malformed.
+//!
+//! * [`TransferFunction`] — `N(s)/D(s) · e^{−θs}` in descending powers of `s`, DC gain, poles.
+//! * [`DiscretePlant`] — exact zero-order hold (scaling-and-squaring Padé [`expm`] of
+//!   `[[A, B], [0, 0]]·Δt`, as scipy's `cont2discrete(method="zoh")`) or Tustin, with the dead
+//!   time as a whole number of samples.
+//! * [`Saturation`], [`DeadTime`], [`Pid`] (ideal form of the paper's eq. (1) and parallel form;
+//!   derivative on error or measurement; derivative filter; anti-windup by clamping only,
+//!   conditional integration or back-calculation).
+//! * [`ClosedLoop`] — simulates `K` samples into a reusable [`Trajectory`] without allocating;
+//!   [`Metrics`] — ISE, IAE, ITAE, overshoot, rise and settling time, steady-state error, total
+//!   variation of `u`.
+//! * [`tuning`] — SIMC, IMC, AMIGO, Ziegler–Nichols and Cohen–Coon on half-rule models.
+//! * [`find_optimum`] — the ISE-optimal gains in a box: dense grid (rayon, bit-identical at any
+//!   thread count) and a bounded [`nelder_mead`] polish.
+//! * [`paper`] — the paper's plant, loop and gain boxes.
+//!
+//! ## The closed-loop convention
+//!
+//! Start at rest (plant state 0, `y_0 = 0`, every input before `n = 0` is 0). At each sample
+//! `n = 0, 1, …, K−1`:
+//!
+//! 1. measure `y_n = C x_n` (a ZOH plant is strictly proper: no feedthrough);
+//! 2. `e_n = y_sp,n − y_n`;
+//! 3. the PID of eq. (1): `u_n = Kp [e_n + (1/τI) Σ_{i=0..n} e_i + τD (e_n − e_{n−1})/Δt]`
+//!    with `e_{−1} = 0` (a derivative kick at `n = 0`) and a plain-sum integral;
+//! 4. clamp `u_n` to `[u_min, u_max]` (eq. (2), the paper's anti-reset windup);
+//! 5. the plant receives `w_n = u_{n−d}` (dead time `d = θ/Δt` samples) and
+//!    `x_{n+1} = A_d x_n + B_d w_n`.
+//!
+//! `ISE = Σ_{n=0..K−1} e_n²`.
+//!
+//! ```
+//! use pid_plant::{paper, Metrics, PidGains, Trajectory};
+//! let lp = paper::closed_loop()?;                 // G(s) = 0.3 e^{−10s}/(25s² + 10s + 1)
+//! let mut traj = Trajectory::with_capacity(lp.horizon());
+//! let ise = lp.simulate(PidGains::ideal(2.0, 10.0, 2.0)?, &mut traj)?;
+//! let m = Metrics::from_trajectory(&traj, lp.dt());
+//! assert_eq!(ise, m.ise);
+//! # Ok::<(), pid_plant::PlantError>(())
+//! ```
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
+mod closed_loop;
+mod dead_time;
+mod discrete;
+mod error;
+mod expm;
+mod gain_box;
+mod metrics;
+mod optimum;
+pub mod paper;
+mod pid;
+mod saturation;
+mod tf;
+pub mod tuning;
+
+pub use closed_loop::{ClosedLoop, DIVERGENCE_BOUND, Disturbance, DisturbanceInput, Profile, Trajectory};
+pub use dead_time::DeadTime;
+pub use discrete::{DelayRounding, DiscretePlant, Discretisation};
+pub use error::{PlantError, Result};
+pub use expm::expm;
+pub use gain_box::GainBox;
+pub use metrics::Metrics;
+pub use optimum::{
+    DEFAULT_TI_MIN, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch, find_optimum, floored_gains,
+    nelder_mead,
+};
+pub use pid::{AntiWindup, DerivativeOn, IntegralSum, Pid, PidGains, PidOptions};
+pub use saturation::Saturation;
+pub use tf::{StateSpace, TransferFunction};

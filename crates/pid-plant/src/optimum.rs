@@ -1,0 +1,291 @@
+//! The global-optimum search: a dense grid over a gain box, then a bounded Nelder–Mead polish.
+//!
+//! This is the paper's "pentagram" — the ISE-minimal ideal-form gains in the box — against which
+//! every learned result is measured. The grid is split over `Kp` planes and run with rayon; each
+//! plane keeps its best point in index order and the planes are reduced with a total order on
+//! `(ISE, index)`, so the result is bit-identical whatever the thread count. Inside a plane a run
+//! stops as soon as its partial ISE exceeds the plane's best (ISE only grows with `n`), which
+//! changes the cost, never the answer.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::closed_loop::{ClosedLoop, Trajectory};
+use crate::error::{PlantError, Result};
+use crate::gain_box::GainBox;
+use crate::pid::PidGains;
+
+/// The floor applied to `τI` before a controller is built (τI = 0 would divide by zero).
+///
+/// The tuning environment uses the same floor, so the search and the agents see the same loop.
+pub const DEFAULT_TI_MIN: f64 = 0.01;
+
+/// Options of the Nelder–Mead polish.
+///
+/// ```
+/// let o = pid_plant::NelderMeadOptions::default();
+/// assert_eq!(o.max_evaluations, 2000);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NelderMeadOptions {
+    /// Evaluation budget.
+    pub max_evaluations: usize,
+    /// Stop when `f_worst − f_best ≤ f_tol · max(|f_best|, 1e-300)` …
+    pub f_tol: f64,
+    /// … and every vertex is within `x_tol` of the best (max-norm).
+    pub x_tol: f64,
+}
+
+impl Default for NelderMeadOptions {
+    fn default() -> Self {
+        Self { max_evaluations: 2000, f_tol: 1e-12, x_tol: 1e-9 }
+    }
+}
+
+/// The result of [`nelder_mead`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NelderMeadResult {
+    /// Best point found.
+    pub x: Vec<f64>,
+    /// Its objective value.
+    pub f: f64,
+    /// Evaluations used.
+    pub evaluations: usize,
+    /// `true` if the tolerances were met before the budget ran out.
+    pub converged: bool,
+}
+
+/// Minimises `f` over the box `[lo, hi]` by Nelder–Mead (reflection 1, expansion 2, contraction
+/// ½, shrink ½), projecting every trial point onto the box. The initial simplex is `x0` plus
+/// `step[i]` along each axis (minus, where plus leaves the box). Deterministic.
+///
+/// ```
+/// use pid_plant::{nelder_mead, NelderMeadOptions};
+/// let r = nelder_mead(|x| (x[0] - 1.0).powi(2) + (x[1] + 3.0).powi(2), &[0.0, 0.0], &[0.5, 0.5],
+///                     &[-5.0, -2.0], &[5.0, 5.0], NelderMeadOptions::default())?;
+/// assert!((r.x[0] - 1.0).abs() < 1e-6 && (r.x[1] + 2.0).abs() < 1e-9); // x₁ = −3 is outside: bound
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn nelder_mead(
+    mut f: impl FnMut(&[f64]) -> f64,
+    x0: &[f64],
+    step: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    options: NelderMeadOptions,
+) -> Result<NelderMeadResult> {
+    let n = x0.len();
+    if n == 0 || step.len() != n || lo.len() != n || hi.len() != n {
+        return Err(PlantError::InvalidParameter {
+            name: "nelder_mead dimension",
+            value: n as f64,
+            expected: "x0, step, lo, hi of one non-zero length",
+        });
+    }
+    for i in 0..n {
+        if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
+            return Err(PlantError::InvalidGainBox { dim: i, lo: lo[i], hi: hi[i] });
+        }
+        if !(step[i].is_finite() && step[i] > 0.0) {
+            return Err(PlantError::InvalidParameter {
+                name: "nelder_mead step",
+                value: step[i],
+                expected: "a finite step > 0",
+            });
+        }
+    }
+    let project = |x: &mut [f64]| x.iter_mut().enumerate().for_each(|(i, v)| *v = v.clamp(lo[i], hi[i]));
+    let mut evals = 0usize;
+    let mut eval = |x: &[f64], evals: &mut usize| {
+        *evals += 1;
+        let v = f(x);
+        if v.is_nan() { f64::INFINITY } else { v }
+    };
+    let mut simplex: Vec<Vec<f64>> = Vec::with_capacity(n + 1);
+    let mut start = x0.to_vec();
+    project(&mut start);
+    simplex.push(start.clone());
+    for i in 0..n {
+        let mut v = start.clone();
+        v[i] = if v[i] + step[i] <= hi[i] { v[i] + step[i] } else { v[i] - step[i] };
+        project(&mut v);
+        simplex.push(v);
+    }
+    let mut fv: Vec<f64> = simplex.iter().map(|x| eval(x, &mut evals)).collect();
+    let mut converged = false;
+    let mut order: Vec<usize> = (0..=n).collect();
+    let trial = |c: &[f64], dir: &[f64], t: f64| -> Vec<f64> {
+        let mut x: Vec<f64> = (0..n).map(|i| c[i] + t * (dir[i] - c[i])).collect();
+        project(&mut x);
+        x
+    };
+    while evals < options.max_evaluations {
+        order.sort_by(|&a, &b| fv[a].total_cmp(&fv[b]).then(a.cmp(&b)));
+        let (best, worst, second) = (order[0], order[n], order[n - 1]);
+        let spread = (0..=n)
+            .map(|k| (0..n).map(|i| (simplex[k][i] - simplex[best][i]).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        if fv[worst] - fv[best] <= options.f_tol * fv[best].abs().max(1e-300) && spread <= options.x_tol {
+            converged = true;
+            break;
+        }
+        let centroid: Vec<f64> =
+            (0..n).map(|i| order[..n].iter().map(|&k| simplex[k][i]).sum::<f64>() / n as f64).collect();
+        let xr = trial(&centroid, &simplex[worst], -1.0);
+        let fr = eval(&xr, &mut evals);
+        if fr < fv[best] {
+            let xe = trial(&centroid, &simplex[worst], -2.0);
+            let fe = eval(&xe, &mut evals);
+            (simplex[worst], fv[worst]) = if fe < fr { (xe, fe) } else { (xr, fr) };
+            continue;
+        }
+        if fr < fv[second] {
+            (simplex[worst], fv[worst]) = (xr, fr);
+            continue;
+        }
+        let (xc, fc, accept) = if fr < fv[worst] {
+            let xc = trial(&centroid, &xr, 0.5);
+            let fc = eval(&xc, &mut evals);
+            (xc, fc, fc <= fr)
+        } else {
+            let xc = trial(&centroid, &simplex[worst], 0.5);
+            let fc = eval(&xc, &mut evals);
+            (xc, fc, fc < fv[worst])
+        };
+        if accept {
+            (simplex[worst], fv[worst]) = (xc, fc);
+            continue;
+        }
+        let xb = simplex[best].clone();
+        for &k in &order[1..] {
+            let x = trial(&xb, &simplex[k], 0.5);
+            fv[k] = eval(&x, &mut evals);
+            simplex[k] = x;
+        }
+    }
+    let best = (0..=n).min_by(|&a, &b| fv[a].total_cmp(&fv[b]).then(a.cmp(&b))).unwrap_or(0);
+    Ok(NelderMeadResult { x: simplex[best].clone(), f: fv[best], evaluations: evals, converged })
+}
+
+/// How to search a gain box.
+///
+/// ```
+/// let s = pid_plant::OptimumSearch::default();
+/// assert_eq!(s.step, [0.1, 0.1, 0.1]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OptimumSearch {
+    /// Grid step per dimension `[ΔKp, ΔτI, ΔτD]`.
+    pub step: [f64; 3],
+    /// `τI` floor ([`DEFAULT_TI_MIN`]).
+    pub ti_min: f64,
+    /// The polish; `None` keeps the grid point.
+    pub refine: Option<NelderMeadOptions>,
+}
+
+impl Default for OptimumSearch {
+    fn default() -> Self {
+        Self { step: [0.1; 3], ti_min: DEFAULT_TI_MIN, refine: Some(NelderMeadOptions::default()) }
+    }
+}
+
+/// The best gains in a box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Optimum {
+    /// Ideal-form gains `[Kp, τI, τD]` after the polish (τI floored).
+    pub gains: [f64; 3],
+    /// Their ISE.
+    pub ise: f64,
+    /// The best grid point.
+    pub grid_gains: [f64; 3],
+    /// Its ISE.
+    pub grid_ise: f64,
+    /// Closed-loop runs (grid points, pruned or not, plus the polish's evaluations).
+    pub evaluations: usize,
+}
+
+/// `PidGains::Ideal` with `τI` raised to `ti_min`; gains outside the domain give `None`.
+pub fn floored_gains(g: [f64; 3], ti_min: f64) -> Option<PidGains> {
+    PidGains::ideal(g[0], g[1].max(ti_min), g[2]).ok()
+}
+
+fn grid_axis(lo: f64, hi: f64, step: f64) -> usize {
+    ((hi - lo) / step + 1e-9).floor() as usize + 1
+}
+
+/// Finds the ISE-minimal ideal-form gains of `lp` in `bounds` (grid, then Nelder–Mead).
+///
+/// ```
+/// use pid_plant::{paper, find_optimum, GainBox, OptimumSearch};
+/// let lp = paper::closed_loop()?;
+/// let coarse = OptimumSearch { step: [1.0; 3], ..OptimumSearch::default() };
+/// let opt = find_optimum(&lp, &paper::case_i_box(), &coarse)?;
+/// assert!(opt.ise <= opt.grid_ise);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn find_optimum(lp: &ClosedLoop, bounds: &GainBox, search: &OptimumSearch) -> Result<Optimum> {
+    for (i, &s) in search.step.iter().enumerate() {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(PlantError::InvalidParameter {
+                name: ["step kp", "step ti", "step td"][i],
+                value: s,
+                expected: "a finite step > 0",
+            });
+        }
+    }
+    if !(search.ti_min.is_finite() && search.ti_min > 0.0) {
+        return Err(PlantError::InvalidParameter {
+            name: "ti_min",
+            value: search.ti_min,
+            expected: "a finite floor > 0",
+        });
+    }
+    let (lo, hi) = (bounds.lo(), bounds.hi());
+    let dims: [usize; 3] = core::array::from_fn(|i| grid_axis(lo[i], hi[i], search.step[i]));
+    let at = |i: usize, k: usize| lo[i] + k as f64 * search.step[i];
+    let k = lp.horizon();
+    let best = (0..dims[0])
+        .into_par_iter()
+        .map_init(
+            || Trajectory::with_capacity(k),
+            |traj, a| {
+                let mut best = (f64::INFINITY, usize::MAX);
+                for b in 0..dims[1] {
+                    for c in 0..dims[2] {
+                        let idx = (a * dims[1] + b) * dims[2] + c;
+                        let Some(g) = floored_gains([at(0, a), at(1, b), at(2, c)], search.ti_min) else { continue };
+                        if let Ok(Some(ise)) = lp.simulate_bounded(g, traj, best.0)
+                            && ise < best.0
+                        {
+                            best = (ise, idx);
+                        }
+                    }
+                }
+                best
+            },
+        )
+        .reduce(
+            || (f64::INFINITY, usize::MAX),
+            |x, y| if y.0.total_cmp(&x.0).then(y.1.cmp(&x.1)).is_lt() { y } else { x },
+        );
+    let (grid_ise, idx) = best;
+    if idx == usize::MAX {
+        return Err(PlantError::Diverged { sample: 0, value: f64::INFINITY });
+    }
+    let grid_gains = [at(0, idx / (dims[1] * dims[2])), at(1, (idx / dims[2]) % dims[1]), at(2, idx % dims[2])];
+    let grid_points = dims.iter().product::<usize>();
+    let mut result = Optimum { gains: grid_gains, ise: grid_ise, grid_gains, grid_ise, evaluations: grid_points };
+    if let Some(options) = search.refine {
+        let mut traj = Trajectory::with_capacity(k);
+        let mut objective = |x: &[f64]| {
+            floored_gains([x[0], x[1], x[2]], search.ti_min).map_or(f64::INFINITY, |g| lp.ise_or_inf(g, &mut traj))
+        };
+        let nm = nelder_mead(&mut objective, &grid_gains, &search.step, &lo, &hi, options)?;
+        result.evaluations += nm.evaluations;
+        if nm.f < grid_ise {
+            result.gains = [nm.x[0], nm.x[1].max(search.ti_min), nm.x[2]];
+            result.ise = nm.f;
+        }
+    }
+    Ok(result)
+}

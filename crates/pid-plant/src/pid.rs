@@ -1,0 +1,291 @@
+//! Discrete PID controllers: the paper's eq. (1) and the usual industrial variants.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlantError, Result, check_dt};
+use crate::saturation::Saturation;
+
+/// PID gains in one of the two standard parameterisations.
+///
+/// * [`PidGains::Ideal`] — the paper's eq. (1), `u = Kp [e + (1/τI) Σe + τD Δe/Δt]`;
+///   `Kp ≥ 0`, `τI > 0`, `τD ≥ 0`.
+/// * [`PidGains::Parallel`] — `u = Kp e + Ki Σe + Kd Δe/Δt`; all three `≥ 0`.
+///
+/// Gains are non-negative (direct-acting loop: a positive-gain plant). Build them with the
+/// validating constructors.
+///
+/// ```
+/// use pid_plant::{PidGains, PlantError};
+/// let g = PidGains::ideal(2.0, 5.0, 1.0)?;
+/// assert_eq!(g.to_parallel(), (2.0, 0.4, 2.0));
+/// assert!(matches!(PidGains::ideal(2.0, 0.0, 1.0), Err(PlantError::InvalidIntegralTime { .. })));
+/// # Ok::<(), PlantError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum PidGains {
+    /// Ideal (ISA, "standard") form of the paper.
+    Ideal {
+        /// Proportional gain `Kp`.
+        kp: f64,
+        /// Integral (reset) time `τI` in seconds.
+        ti: f64,
+        /// Derivative time `τD` in seconds.
+        td: f64,
+    },
+    /// Parallel (independent) form.
+    Parallel {
+        /// Proportional gain.
+        kp: f64,
+        /// Integral gain `Ki = Kp/τI`.
+        ki: f64,
+        /// Derivative gain `Kd = Kp τD`.
+        kd: f64,
+    },
+}
+
+fn non_negative(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() && value >= 0.0 { Ok(value) } else { Err(PlantError::InvalidGain { name, value }) }
+}
+
+impl PidGains {
+    /// The paper's ideal form; `τI > 0` (it divides).
+    pub fn ideal(kp: f64, ti: f64, td: f64) -> Result<Self> {
+        non_negative("kp", kp)?;
+        non_negative("td", td)?;
+        if !(ti.is_finite() && ti > 0.0) {
+            return Err(PlantError::InvalidIntegralTime { value: ti });
+        }
+        Ok(Self::Ideal { kp, ti, td })
+    }
+
+    /// The parallel form.
+    pub fn parallel(kp: f64, ki: f64, kd: f64) -> Result<Self> {
+        Ok(Self::Parallel { kp: non_negative("kp", kp)?, ki: non_negative("ki", ki)?, kd: non_negative("kd", kd)? })
+    }
+
+    /// `(Kp, Ki, Kd)` with `Ki = Kp/τI`, `Kd = Kp τD` for the ideal form.
+    pub fn to_parallel(&self) -> (f64, f64, f64) {
+        match *self {
+            Self::Ideal { kp, ti, td } => (kp, kp / ti, kp * td),
+            Self::Parallel { kp, ki, kd } => (kp, ki, kd),
+        }
+    }
+}
+
+/// What the derivative acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DerivativeOn {
+    /// `Δe_n = e_n − e_{n−1}` with `e_{−1} = 0` — the paper's form, with a derivative kick at `n = 0`.
+    #[default]
+    Error,
+    /// `−Δy_n = −(y_n − y_{n−1})` with `y_{−1} = y_0`: no kick on setpoint changes.
+    Measurement,
+}
+
+/// How the integral sum is scaled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum IntegralSum {
+    /// `Σ e_i` exactly as eq. (1) writes it (no `Δt`): the paper's form. With `Δt = 1` the two agree.
+    #[default]
+    PlainSum,
+    /// `Σ e_i Δt`, the rectangle rule of `∫ e dt`.
+    Rectangle,
+}
+
+/// Anti-windup strategy.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum AntiWindup {
+    /// Clamp the output only, integrate always: the paper's "anti-reset windup" (eq. 2).
+    #[default]
+    ClampOnly,
+    /// Conditional integration: skip `e_n` in the sum when the output saturates and `e_n`
+    /// would push it further into saturation.
+    Conditional,
+    /// Back-calculation: `I_n ← I_n + (Δt/T_t)(sat(v_n) − v_n)` with tracking time `T_t > 0`.
+    ///
+    /// The discrete correction is a contraction only for `T_t > Δt/2`; the usual choice is
+    /// `T_t ≈ √(τI τD)` or `τI`, well above `Δt`.
+    BackCalculation {
+        /// Tracking time `T_t` in seconds.
+        tracking_time: f64,
+    },
+}
+
+/// Everything about a PID but its gains: structure, filter, anti-windup. Defaults are the paper's.
+///
+/// ```
+/// use pid_plant::{AntiWindup, DerivativeOn, PidOptions};
+/// let opts = PidOptions {
+///     derivative_on: DerivativeOn::Measurement,
+///     derivative_filter: Some(0.5),
+///     anti_windup: AntiWindup::BackCalculation { tracking_time: 2.0 },
+///     ..PidOptions::default()
+/// };
+/// assert!(opts.validate().is_ok());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PidOptions {
+    /// Derivative on error (paper) or on measurement.
+    pub derivative_on: DerivativeOn,
+    /// First-order derivative filter time constant `T_f > 0` in seconds (`None`: unfiltered).
+    pub derivative_filter: Option<f64>,
+    /// Anti-windup strategy.
+    pub anti_windup: AntiWindup,
+    /// Integral scaling.
+    pub integral: IntegralSum,
+}
+
+impl PidOptions {
+    /// Checks the filter and tracking time constants.
+    pub fn validate(&self) -> Result<()> {
+        if let Some(tf) = self.derivative_filter
+            && !(tf.is_finite() && tf > 0.0)
+        {
+            return Err(PlantError::InvalidParameter {
+                name: "derivative_filter",
+                value: tf,
+                expected: "a time constant > 0",
+            });
+        }
+        if let AntiWindup::BackCalculation { tracking_time } = self.anti_windup
+            && !(tracking_time.is_finite() && tracking_time > 0.0)
+        {
+            return Err(PlantError::InvalidParameter {
+                name: "tracking_time",
+                value: tracking_time,
+                expected: "a time constant > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A discrete PID controller with its state.
+///
+/// Each call of [`Pid::update`] computes, with `Δt` the sampling interval and sums over `i = 0..n`,
+///
+/// ```text
+/// P_n = Kp e_n
+/// I_n = I_{n−1} + Ki' e_n            (Ki' = Ki, or Ki Δt with IntegralSum::Rectangle)
+/// D_n = a D_{n−1} + Kd (1 − a) Δe_n / Δt,   a = T_f/(T_f + Δt)   (a = 0 unfiltered)
+/// u_n = sat(P_n + I_n + D_n)
+/// ```
+///
+/// which for the ideal gains and default options is exactly paper eq. (1) followed by eq. (2).
+///
+/// ```
+/// use pid_plant::{Pid, PidGains, PidOptions, Saturation};
+/// let mut pid = Pid::new(PidGains::ideal(2.0, 4.0, 1.0)?, PidOptions::default(), 1.0, Some(Saturation::new(-20.0, 100.0)?))?;
+/// // n = 0, e_0 = 1, e_{-1} = 0: u = 2 (1 + 1/4 + 1) = 4.5.
+/// assert_eq!(pid.update(1.0, 0.0), 4.5);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pid {
+    kp: f64,
+    ki: f64,
+    kd: f64,
+    dt: f64,
+    filter_a: f64,
+    options: PidOptions,
+    limits: Option<Saturation>,
+    integral: f64,
+    derivative: f64,
+    prev_e: f64,
+    prev_y: Option<f64>,
+}
+
+impl Pid {
+    /// A controller at rest. `limits` are the actuator's (needed by the anti-windup strategies
+    /// other than [`AntiWindup::ClampOnly`]; without limits the output is not clamped).
+    pub fn new(gains: PidGains, options: PidOptions, dt: f64, limits: Option<Saturation>) -> Result<Self> {
+        let dt = check_dt(dt)?;
+        options.validate()?;
+        // Re-validate: the enum's fields are public, so a hand-built value may be out of domain.
+        let gains = match gains {
+            PidGains::Ideal { kp, ti, td } => PidGains::ideal(kp, ti, td)?,
+            PidGains::Parallel { kp, ki, kd } => PidGains::parallel(kp, ki, kd)?,
+        };
+        if limits.is_none() && options.anti_windup != AntiWindup::ClampOnly {
+            return Err(PlantError::InvalidParameter {
+                name: "anti_windup",
+                value: f64::NAN,
+                expected: "actuator limits for conditional integration or back-calculation",
+            });
+        }
+        let (kp, ki, kd) = gains.to_parallel();
+        let ki = match options.integral {
+            IntegralSum::PlainSum => ki,
+            IntegralSum::Rectangle => ki * dt,
+        };
+        let filter_a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
+        Ok(Self {
+            kp,
+            ki,
+            kd,
+            dt,
+            filter_a,
+            options,
+            limits,
+            integral: 0.0,
+            derivative: 0.0,
+            prev_e: 0.0,
+            prev_y: None,
+        })
+    }
+
+    /// Back to rest: zero integral, zero derivative state, `e_{−1} = 0`.
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+        self.derivative = 0.0;
+        self.prev_e = 0.0;
+        self.prev_y = None;
+    }
+
+    /// The integral term `I_n` (in output units).
+    pub fn integral(&self) -> f64 {
+        self.integral
+    }
+
+    /// One sample: setpoint and measurement in, (saturated) control out.
+    #[inline]
+    pub fn update(&mut self, setpoint: f64, measurement: f64) -> f64 {
+        let e = setpoint - measurement;
+        let delta = match self.options.derivative_on {
+            DerivativeOn::Error => e - self.prev_e,
+            DerivativeOn::Measurement => -(measurement - self.prev_y.unwrap_or(measurement)),
+        };
+        self.prev_e = e;
+        self.prev_y = Some(measurement);
+        let a = self.filter_a;
+        let d = a * self.derivative + (1.0 - a) * self.kd * delta / self.dt;
+        self.derivative = d;
+        let p = self.kp * e;
+        let candidate = self.integral + self.ki * e;
+        let v = p + candidate + d;
+        let Some(limits) = self.limits else {
+            self.integral = candidate;
+            return v;
+        };
+        let u = limits.apply(v);
+        match self.options.anti_windup {
+            AntiWindup::ClampOnly => {
+                self.integral = candidate;
+                u
+            }
+            AntiWindup::Conditional => {
+                let winding = (v > u && e > 0.0) || (v < u && e < 0.0);
+                if winding {
+                    limits.apply(p + self.integral + d)
+                } else {
+                    self.integral = candidate;
+                    u
+                }
+            }
+            AntiWindup::BackCalculation { tracking_time } => {
+                self.integral = candidate + self.dt / tracking_time * (u - v);
+                u
+            }
+        }
+    }
+}

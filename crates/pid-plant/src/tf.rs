@@ -1,0 +1,196 @@
+//! Continuous-time transfer functions with dead time and their state-space realisation.
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlantError, Result};
+
+/// A continuous SISO transfer function `G(s) = N(s)/D(s) · e^{−θ s}`.
+///
+/// Coefficients are in **descending powers of `s`**, as in scipy and MATLAB:
+/// `[25.0, 10.0, 1.0]` is `25 s² + 10 s + 1`. Leading zeros of the numerator are dropped; the
+/// leading denominator coefficient must be non-zero; the function must be proper
+/// (`deg N ≤ deg D`); the dead time `θ` must be finite and `≥ 0`.
+///
+/// ```
+/// use pid_plant::TransferFunction;
+/// // The paper's plant: 0.3 / (25 s² + 10 s + 1) · e^{−10 s}.
+/// let g = TransferFunction::new(&[0.3], &[25.0, 10.0, 1.0])?.with_dead_time(10.0)?;
+/// assert_eq!(g.dc_gain(), Some(0.3));
+/// assert!(g.is_stable());
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransferFunction {
+    num: Vec<f64>,
+    den: Vec<f64>,
+    dead_time: f64,
+}
+
+fn check_coefficients(which: &'static str, c: &[f64]) -> Result<()> {
+    if c.is_empty() {
+        return Err(PlantError::EmptyCoefficients { which });
+    }
+    if let Some((index, &value)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(PlantError::NonFiniteCoefficient { which, index, value });
+    }
+    Ok(())
+}
+
+impl TransferFunction {
+    /// Builds `N(s)/D(s)` from coefficients in descending powers of `s`, with no dead time.
+    pub fn new(num: &[f64], den: &[f64]) -> Result<Self> {
+        check_coefficients("numerator", num)?;
+        check_coefficients("denominator", den)?;
+        if den[0] == 0.0 {
+            return Err(PlantError::ZeroLeadingDenominator);
+        }
+        let first = num.iter().position(|&v| v != 0.0).unwrap_or(num.len() - 1);
+        let num = num[first..].to_vec();
+        if num.len() > den.len() {
+            return Err(PlantError::ImproperTransferFunction { num_degree: num.len() - 1, den_degree: den.len() - 1 });
+        }
+        Ok(Self { num, den: den.to_vec(), dead_time: 0.0 })
+    }
+
+    /// Returns the same rational part with dead time `θ` seconds.
+    pub fn with_dead_time(mut self, theta: f64) -> Result<Self> {
+        if !(theta.is_finite() && theta >= 0.0) {
+            return Err(PlantError::InvalidDeadTime { value: theta });
+        }
+        self.dead_time = theta;
+        Ok(self)
+    }
+
+    /// A first-order-plus-dead-time model `K e^{−θ s} / (τ s + 1)`.
+    ///
+    /// ```
+    /// let g = pid_plant::TransferFunction::fopdt(2.0, 5.0, 1.0)?;
+    /// assert_eq!(g.dc_gain(), Some(2.0));
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn fopdt(gain: f64, tau: f64, theta: f64) -> Result<Self> {
+        if !(tau.is_finite() && tau > 0.0) {
+            return Err(PlantError::InvalidParameter {
+                name: "tau",
+                value: tau,
+                expected: "a finite time constant > 0",
+            });
+        }
+        Self::new(&[gain], &[tau, 1.0])?.with_dead_time(theta)
+    }
+
+    /// Numerator coefficients, descending powers of `s`.
+    pub fn numerator(&self) -> &[f64] {
+        &self.num
+    }
+
+    /// Denominator coefficients, descending powers of `s`.
+    pub fn denominator(&self) -> &[f64] {
+        &self.den
+    }
+
+    /// Dead time `θ` in seconds.
+    pub fn dead_time(&self) -> f64 {
+        self.dead_time
+    }
+
+    /// Order `n = deg D` (the number of states of a minimal realisation when `N`, `D` are coprime).
+    pub fn order(&self) -> usize {
+        self.den.len() - 1
+    }
+
+    /// `true` when `deg N < deg D` (no direct feedthrough).
+    pub fn is_strictly_proper(&self) -> bool {
+        self.num.len() < self.den.len()
+    }
+
+    /// Steady-state gain `G(0) = N(0)/D(0)`; `None` when `D(0) = 0` (a pole at the origin).
+    pub fn dc_gain(&self) -> Option<f64> {
+        let d0 = *self.den.last().unwrap_or(&0.0);
+        let n0 = *self.num.last().unwrap_or(&0.0);
+        (d0 != 0.0).then(|| n0 / d0)
+    }
+
+    /// Evaluates `N(s)/D(s)` (without the dead time) at a real `s`.
+    pub fn eval_rational(&self, s: f64) -> f64 {
+        let horner = |c: &[f64]| c.iter().fold(0.0, |acc, &v| acc * s + v);
+        horner(&self.num) / horner(&self.den)
+    }
+
+    /// Poles: the roots of `D(s)`, as `(re, im)` pairs, computed as the eigenvalues of the
+    /// companion matrix.
+    pub fn poles(&self) -> Vec<(f64, f64)> {
+        let ss = self.state_space();
+        if ss.order() == 0 {
+            return Vec::new();
+        }
+        match ss.a.eigenvalues() {
+            Ok(ev) => ev.iter().map(|z| (z.re, z.im)).collect(),
+            Err(_) => Vec::new(),
+        }
+    }
+
+    /// `true` when every pole has a strictly negative real part.
+    pub fn is_stable(&self) -> bool {
+        let poles = self.poles();
+        poles.len() == self.order() && poles.iter().all(|&(re, _)| re < 0.0)
+    }
+
+    /// Controllable canonical state-space realisation of the rational part.
+    ///
+    /// With `D(s) = s^n + a₁ s^{n−1} + … + a_n` (after normalising by the leading coefficient)
+    /// and the strictly proper remainder `b₁ s^{n−1} + … + b_n`:
+    /// `A` has first row `[−a₁ … −a_n]` and ones on the sub-diagonal, `B = e₁`,
+    /// `C = [b₁ … b_n]`, `D` is the feedthrough.
+    pub fn state_space(&self) -> StateSpace {
+        let n = self.order();
+        let lead = self.den[0];
+        let den: Vec<f64> = self.den.iter().map(|v| v / lead).collect();
+        // Pad the numerator to n + 1 coefficients and split off the feedthrough.
+        let mut num = vec![0.0; n + 1 - self.num.len()];
+        num.extend(self.num.iter().map(|v| v / lead));
+        let d = num[0];
+        let c: Vec<f64> = (1..=n).map(|k| num[k] - d * den[k]).collect();
+        let a = Mat::from_fn(n, n, |i, j| {
+            if i == 0 {
+                -den[j + 1]
+            } else if i == j + 1 {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let b = Mat::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+        let c = Mat::from_fn(1, n, |_, j| c[j]);
+        StateSpace { a, b, c, d }
+    }
+}
+
+/// A continuous state-space model `ẋ = A x + B u`, `y = C x + D u` (SISO).
+///
+/// ```
+/// let g = pid_plant::TransferFunction::new(&[1.0], &[2.0, 1.0])?;
+/// let ss = g.state_space();
+/// assert_eq!(ss.order(), 1);
+/// assert_eq!(ss.a[(0, 0)], -0.5);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateSpace {
+    /// `n × n` state matrix.
+    pub a: Mat<f64>,
+    /// `n × 1` input matrix.
+    pub b: Mat<f64>,
+    /// `1 × n` output matrix.
+    pub c: Mat<f64>,
+    /// Feedthrough.
+    pub d: f64,
+}
+
+impl StateSpace {
+    /// Number of states.
+    pub fn order(&self) -> usize {
+        self.a.nrows()
+    }
+}

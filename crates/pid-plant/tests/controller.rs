@@ -1,0 +1,207 @@
+//! The PID against eq. (1) computed by hand, the loop against its convention, and the metrics.
+
+use approx::assert_relative_eq;
+use pid_plant::*;
+
+fn sat() -> Saturation {
+    Saturation::new(paper::U_MIN, paper::U_MAX).unwrap()
+}
+
+#[test]
+fn ideal_pid_is_paper_equation_one() {
+    let (kp, ti, td, dt) = (1.7, 3.0, 0.8, 1.0);
+    let mut pid = Pid::new(PidGains::ideal(kp, ti, td).unwrap(), PidOptions::default(), dt, Some(sat())).unwrap();
+    let errors = [2.0, 1.5, -0.5, 0.25, 3.0];
+    let (mut sum, mut prev) = (0.0, 0.0);
+    for &e in &errors {
+        sum += e;
+        let expected = (kp * (e + sum / ti + td * (e - prev) / dt)).clamp(paper::U_MIN, paper::U_MAX);
+        prev = e;
+        let u = pid.update(e, 0.0);
+        assert_relative_eq!(u, expected, max_relative = 1e-14);
+    }
+}
+
+#[test]
+fn parallel_and_ideal_forms_agree() {
+    let ideal = PidGains::ideal(2.0, 4.0, 1.5).unwrap();
+    let (kp, ki, kd) = ideal.to_parallel();
+    let par = PidGains::parallel(kp, ki, kd).unwrap();
+    let lp = paper::closed_loop().unwrap();
+    let (mut a, mut b) = (Trajectory::default(), Trajectory::default());
+    let ia = lp.simulate(ideal, &mut a).unwrap();
+    let ib = lp.simulate(par, &mut b).unwrap();
+    assert_relative_eq!(ia, ib, max_relative = 1e-12);
+    for n in 0..a.len() {
+        assert_relative_eq!(a.u[n], b.u[n], epsilon = 1e-10);
+    }
+}
+
+#[test]
+fn rectangle_integral_scales_by_dt() {
+    let g = PidGains::parallel(0.0, 1.0, 0.0).unwrap();
+    let opts = PidOptions { integral: IntegralSum::Rectangle, ..PidOptions::default() };
+    let mut pid = Pid::new(g, opts, 0.25, None).unwrap();
+    for _ in 0..4 {
+        pid.update(1.0, 0.0);
+    }
+    assert_relative_eq!(pid.integral(), 1.0, max_relative = 1e-15);
+}
+
+#[test]
+fn derivative_on_measurement_has_no_kick_and_filter_smooths() {
+    let g = PidGains::parallel(0.0, 0.0, 1.0).unwrap();
+    let mut on_error = Pid::new(g, PidOptions::default(), 1.0, None).unwrap();
+    let opts = PidOptions { derivative_on: DerivativeOn::Measurement, ..PidOptions::default() };
+    let mut on_meas = Pid::new(g, opts, 1.0, None).unwrap();
+    assert_eq!(on_error.update(1.0, 0.0), 1.0); // kick: e_0 − e_{−1} = 1
+    assert_eq!(on_meas.update(1.0, 0.0), 0.0);
+    assert_eq!(on_meas.update(1.0, 0.5), -0.5);
+    // Filtered: D_n = a D_{n−1} + (1 − a) Kd Δe/Δt with a = T_f/(T_f + Δt).
+    let opts = PidOptions { derivative_filter: Some(3.0), ..PidOptions::default() };
+    let mut filtered = Pid::new(g, opts, 1.0, None).unwrap();
+    assert_relative_eq!(filtered.update(1.0, 0.0), 0.25);
+    assert_relative_eq!(filtered.update(1.0, 0.0), 0.75 * 0.25);
+}
+
+#[test]
+fn reset_returns_to_rest() {
+    let mut pid = Pid::new(PidGains::ideal(1.0, 2.0, 1.0).unwrap(), PidOptions::default(), 1.0, None).unwrap();
+    let first = pid.update(1.0, 0.0);
+    pid.update(2.0, 0.3);
+    pid.reset();
+    assert_eq!(pid.update(1.0, 0.0), first);
+}
+
+#[test]
+fn back_calculation_tracks_the_limit() {
+    // A huge integral drive saturates; with back-calculation the integral settles where
+    // I = u_max − P (up to the tracking term), instead of growing without bound.
+    let g = PidGains::parallel(1.0, 1.0, 0.0).unwrap();
+    let opts = PidOptions { anti_windup: AntiWindup::BackCalculation { tracking_time: 2.0 }, ..PidOptions::default() };
+    let limits = Saturation::new(-1.0, 1.0).unwrap();
+    let mut pid = Pid::new(g, opts, 1.0, Some(limits)).unwrap();
+    for _ in 0..200 {
+        assert_eq!(pid.update(5.0, 0.0), 1.0);
+    }
+    // I_n = I + Ki e + (Δt/T_t)(u_max − (Kp e + I + Ki e)) = 0.5 I + 0.5 with e = 5: fixed point I = 1.
+    assert_relative_eq!(pid.integral(), 1.0, max_relative = 1e-9);
+    let mut clamp_only = Pid::new(g, PidOptions::default(), 1.0, Some(limits)).unwrap();
+    for _ in 0..200 {
+        clamp_only.update(5.0, 0.0);
+    }
+    assert_eq!(clamp_only.integral(), 1000.0);
+}
+
+#[test]
+fn closed_loop_follows_the_convention_step_by_step() {
+    // Re-implement the DESIGN §2 loop independently with the plant's own simulate().
+    let lp = paper::closed_loop().unwrap();
+    let (kp, ti, td) = (2.2, 6.0, 3.0);
+    let mut traj = Trajectory::default();
+    let ise = lp.simulate(PidGains::ideal(kp, ti, td).unwrap(), &mut traj).unwrap();
+    let plant = lp.plant();
+    let mut u_hist = Vec::new();
+    let (mut sum, mut prev, mut my_ise) = (0.0, 0.0, 0.0);
+    for n in 0..paper::HORIZON {
+        // y_n from the open-loop response to the controls so far (u_n does not affect y_n).
+        let mut inputs = u_hist.clone();
+        inputs.push(0.0);
+        let y = plant.simulate(&inputs)[n];
+        let e = paper::SETPOINT - y;
+        sum += e;
+        let u = (kp * (e + sum / ti + td * (e - prev))).clamp(-20.0, 100.0);
+        prev = e;
+        my_ise += e * e;
+        u_hist.push(u);
+        assert!((traj.y[n] - y).abs() < 1e-9, "y at {n}");
+        assert!((traj.u[n] - u).abs() < 1e-8, "u at {n}");
+    }
+    assert_relative_eq!(ise, my_ise, max_relative = 1e-10);
+    assert_eq!(traj.y[0], 0.0);
+    assert!(traj.y[..=10].iter().all(|&y| y == 0.0), "dead time of 10 samples");
+}
+
+#[test]
+fn trajectory_buffers_are_reused_without_reallocation() {
+    let lp = paper::closed_loop().unwrap();
+    let mut traj = Trajectory::with_capacity(lp.horizon());
+    lp.simulate(PidGains::ideal(1.0, 5.0, 1.0).unwrap(), &mut traj).unwrap();
+    let ptrs = (traj.y.as_ptr(), traj.u.as_ptr(), traj.e.as_ptr(), traj.y_sp.as_ptr());
+    for k in 1..50 {
+        lp.simulate(PidGains::ideal(k as f64 * 0.1, 5.0, 1.0).unwrap(), &mut traj).unwrap();
+        assert_eq!(ptrs, (traj.y.as_ptr(), traj.u.as_ptr(), traj.e.as_ptr(), traj.y_sp.as_ptr()));
+    }
+}
+
+#[test]
+fn setpoint_steps_and_load_disturbance() {
+    let lp = paper::closed_loop().unwrap();
+    let plant = lp.plant().clone();
+    let sp = Profile::steps(0.0, &[(20, 5.0)]).unwrap();
+    let lp2 =
+        ClosedLoop::new(plant, lp.actuator(), PidOptions::default(), sp, 300).unwrap().with_disturbance(Disturbance {
+            input: DisturbanceInput::PlantInput,
+            profile: Profile::steps(0.0, &[(150, -3.0)]).unwrap(),
+        });
+    let mut t = Trajectory::default();
+    lp2.simulate(PidGains::ideal(1.5, 8.0, 2.0).unwrap(), &mut t).unwrap();
+    assert!(t.y[..30].iter().all(|&y| y == 0.0), "nothing moves before the step plus the dead time");
+    assert!((t.y[149] - 5.0).abs() < 0.05, "settled before the disturbance: {}", t.y[149]);
+    assert!(t.y[175] < 4.9, "the load disturbance pulls y down");
+    assert!((t.y[299] - 5.0).abs() < 0.05, "integral action rejects it: {}", t.y[299]);
+}
+
+#[test]
+fn metrics_on_a_synthetic_response() {
+    let mut t = Trajectory::default();
+    // y: 0, 0.5, 1.2, 0.9, 1.01, 1.0 … towards setpoint 1.
+    t.y = vec![0.0, 0.5, 1.2, 0.9, 1.01, 1.0, 1.0];
+    t.y_sp = vec![1.0; 7];
+    t.e = t.y.iter().map(|y| 1.0 - y).collect();
+    t.u = vec![1.0, 3.0, 2.0, 2.0, 0.0, 1.0, 1.0];
+    let m = Metrics::from_trajectory(&t, 2.0);
+    assert_relative_eq!(m.overshoot, 0.2, max_relative = 1e-12);
+    // 10 % at n = 0.2, 90 % at n = 1 + 0.4/0.7.
+    assert_relative_eq!(m.rise_time.unwrap(), 2.0 * (1.0 + 0.4 / 0.7 - 0.2), max_relative = 1e-12);
+    assert_eq!(m.settling_time, Some(8.0)); // last outside the 2 % band at n = 3
+    assert_relative_eq!(m.ise, 1.0 + 0.25 + 0.04 + 0.01 + 0.0001, max_relative = 1e-12);
+    assert_relative_eq!(m.itae, 2.0 * (0.5 + 2.0 * 0.2 + 3.0 * 0.1 + 4.0 * 0.01), max_relative = 1e-12);
+    assert_relative_eq!(m.total_variation, 2.0 + 1.0 + 0.0 + 2.0 + 1.0, max_relative = 1e-12);
+    assert_eq!(m.steady_state_error, 0.0);
+}
+
+#[test]
+fn first_order_open_loop_metrics_match_closed_form() {
+    // P-only on a first-order plant without delay is a first-order closed loop:
+    // y_∞ = K Kp/(1 + K Kp) r, so the steady-state error is r/(1 + K Kp).
+    let tf = TransferFunction::new(&[2.0], &[5.0, 1.0]).unwrap();
+    let p = DiscretePlant::new(&tf, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let sat = Saturation::new(-1e6, 1e6).unwrap();
+    let lp = ClosedLoop::new(p, sat, PidOptions::default(), Profile::constant(3.0).unwrap(), 2000).unwrap();
+    let mut t = Trajectory::default();
+    lp.simulate(PidGains::parallel(1.5, 0.0, 0.0).unwrap(), &mut t).unwrap();
+    let m = Metrics::from_trajectory(&t, 0.1);
+    assert_relative_eq!(m.steady_state_error, 3.0 / (1.0 + 3.0), max_relative = 1e-9);
+}
+
+#[test]
+fn classical_rules_on_the_paper_plant() {
+    let g = paper::plant().unwrap();
+    let f = tuning::Fopdt::half_rule(&g).unwrap();
+    assert_relative_eq!(f.tau, 7.5, max_relative = 1e-6);
+    assert_relative_eq!(f.theta, 12.5, max_relative = 1e-6);
+    let zn = tuning::tune(tuning::Rule::ZieglerNichols, &g).unwrap();
+    assert_relative_eq!(zn[0], 1.2 * 7.5 / (0.3 * 12.5), max_relative = 1e-6);
+    assert_relative_eq!(zn[1], 25.0, max_relative = 1e-6);
+    let imc = tuning::tune(tuning::Rule::Imc { lambda: Some(5.0) }, &g).unwrap();
+    assert_relative_eq!(imc[0], (15.0 + 12.5) / (0.3 * (10.0 + 12.5)), max_relative = 1e-6);
+    assert_relative_eq!(imc[2], 7.5 * 12.5 / 27.5, max_relative = 1e-6);
+    let lp = paper::closed_loop().unwrap();
+    let mut t = Trajectory::default();
+    for rule in tuning::Rule::ALL {
+        let k = tuning::tune(rule, &g).unwrap();
+        let ise = lp.simulate(PidGains::ideal(k[0], k[1], k[2]).unwrap(), &mut t).unwrap();
+        assert!(ise.is_finite() && ise > 0.0, "{}: {ise}", rule.name());
+    }
+}

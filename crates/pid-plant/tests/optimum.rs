@@ -1,0 +1,59 @@
+//! The global-optimum search: exact against brute force, deterministic across threads.
+
+use pid_plant::*;
+
+fn coarse() -> OptimumSearch {
+    OptimumSearch { step: [1.0, 1.0, 1.0], ..OptimumSearch::default() }
+}
+
+#[test]
+fn grid_matches_brute_force_and_polish_improves() {
+    let lp = paper::closed_loop().unwrap();
+    let bounds = paper::case_i_box();
+    let opt = find_optimum(&lp, &bounds, &coarse()).unwrap();
+    let mut t = Trajectory::default();
+    let mut best = (f64::INFINITY, [0.0; 3]);
+    for a in 0..=15 {
+        for b in 0..=15 {
+            for c in 0..=10 {
+                let g = [a as f64, b as f64, c as f64];
+                let ise = lp.ise_or_inf(floored_gains(g, DEFAULT_TI_MIN).unwrap(), &mut t);
+                if ise < best.0 {
+                    best = (ise, g);
+                }
+            }
+        }
+    }
+    assert_eq!(opt.grid_ise, best.0);
+    assert_eq!(opt.grid_gains, best.1);
+    assert!(opt.ise <= opt.grid_ise);
+    assert!(bounds.contains(opt.gains));
+    assert_eq!(opt.evaluations > 16 * 16 * 11, true);
+    // The polished point really has the ISE it claims.
+    assert_eq!(lp.ise_or_inf(floored_gains(opt.gains, DEFAULT_TI_MIN).unwrap(), &mut t), opt.ise);
+}
+
+#[test]
+fn optimum_is_bit_identical_for_any_thread_count() {
+    let lp = paper::closed_loop().unwrap();
+    let s = OptimumSearch { step: [0.5, 0.5, 0.5], refine: None, ..OptimumSearch::default() };
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| find_optimum(&lp, &paper::case_ii_box(), &s).unwrap())
+    };
+    let one = run(1);
+    for threads in [2, 3, 7] {
+        assert_eq!(one, run(threads));
+    }
+}
+
+#[test]
+fn nelder_mead_finds_a_bounded_quadratic_minimum() {
+    let f = |x: &[f64]| (x[0] - 0.3).powi(2) + 10.0 * (x[1] - 0.7).powi(2) + (x[2] + 1.0).powi(2);
+    let r = nelder_mead(f, &[0.5; 3], &[0.1; 3], &[0.0; 3], &[1.0; 3], NelderMeadOptions::default()).unwrap();
+    assert!(r.converged);
+    assert!((r.x[0] - 0.3).abs() < 1e-6 && (r.x[1] - 0.7).abs() < 1e-6 && r.x[2].abs() < 1e-9, "{:?}", r.x);
+}

@@ -1,0 +1,79 @@
+//! proptest invariants of the building blocks.
+
+use pid_plant::*;
+use proptest::prelude::*;
+
+fn stable_plant() -> impl Strategy<Value = (TransferFunction, usize)> {
+    (0.1f64..5.0, 0.5f64..20.0, 0.5f64..20.0, 0usize..6).prop_map(|(k, t1, t2, d)| {
+        let tf = TransferFunction::new(&[k], &[t1 * t2, t1 + t2, 1.0]).unwrap().with_dead_time(d as f64).unwrap();
+        (tf, d)
+    })
+}
+
+proptest! {
+    #[test]
+    fn saturation_output_is_always_in_bounds(lo in -1e3f64..1e3, width in 1e-6f64..1e3, u in proptest::num::f64::ANY) {
+        let s = Saturation::new(lo, lo + width).unwrap();
+        let v = s.apply(u);
+        prop_assert!(v >= s.min() && v <= s.max());
+        if u.is_finite() && u >= s.min() && u <= s.max() { prop_assert_eq!(v, u); }
+    }
+
+    #[test]
+    fn delay_line_reproduces_the_input_d_samples_later(d in 0usize..40, xs in proptest::collection::vec(-1e6f64..1e6, 0..200)) {
+        let mut line = DeadTime::new(d);
+        for (n, &x) in xs.iter().enumerate() {
+            let out = line.shift(x);
+            prop_assert_eq!(out, if n >= d { xs[n - d] } else { 0.0 });
+        }
+    }
+
+    #[test]
+    fn open_loop_plant_is_linear((tf, _) in stable_plant(), a in -3.0f64..3.0, b in -3.0f64..3.0,
+                                 u1 in proptest::collection::vec(-1.0f64..1.0, 60), u2 in proptest::collection::vec(-1.0f64..1.0, 60)) {
+        let p = DiscretePlant::new(&tf, 1.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let mix: Vec<f64> = u1.iter().zip(&u2).map(|(x, y)| a * x + b * y).collect();
+        let (y1, y2, y) = (p.simulate(&u1), p.simulate(&u2), p.simulate(&mix));
+        for n in 0..60 {
+            prop_assert!((y[n] - (a * y1[n] + b * y2[n])).abs() <= 1e-10 * (1.0 + y[n].abs()));
+        }
+    }
+
+    #[test]
+    fn zero_gains_give_zero_control(sp in -10.0f64..10.0, ys in proptest::collection::vec(-10.0f64..10.0, 1..50)) {
+        let mut pid = Pid::new(PidGains::parallel(0.0, 0.0, 0.0).unwrap(), PidOptions::default(), 1.0, Some(Saturation::new(-1.0, 1.0).unwrap())).unwrap();
+        for y in ys { prop_assert_eq!(pid.update(sp, y), 0.0); }
+    }
+
+    #[test]
+    fn conditional_integration_keeps_the_integral_bounded(kp in 0.0f64..5.0, ki in 0.01f64..5.0, e in 0.1f64..100.0, n in 10usize..500) {
+        // Sustained saturation: the error never goes away. The integral may grow only while the
+        // output is unsaturated, so it stays below u_max + |P| (in output units).
+        let limits = Saturation::new(-1.0, 1.0).unwrap();
+        let opts = PidOptions { anti_windup: AntiWindup::Conditional, ..PidOptions::default() };
+        let mut pid = Pid::new(PidGains::parallel(kp, ki, 0.0).unwrap(), opts, 1.0, Some(limits)).unwrap();
+        for _ in 0..n {
+            let u = pid.update(e, 0.0);
+            prop_assert!(u <= 1.0);
+            prop_assert!(pid.integral() <= 1.0 + ki * e + 1e-12, "integral {}", pid.integral());
+        }
+    }
+
+    #[test]
+    fn stable_step_response_settles_at_dc_gain((tf, d) in stable_plant()) {
+        let p = DiscretePlant::new(&tf, 1.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let y = p.simulate(&vec![1.0; 2000 + d]);
+        let gain = tf.dc_gain().unwrap();
+        prop_assert!((y[y.len() - 1] - gain).abs() <= 1e-9 * gain.abs().max(1.0));
+        prop_assert!(y[..=d].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn closed_loop_output_and_control_stay_finite_and_clamped(kp in 0.0f64..20.0, ti in 0.01f64..20.0, td in 0.0f64..20.0) {
+        let lp = paper::closed_loop().unwrap();
+        let mut t = Trajectory::default();
+        let ise = lp.simulate(PidGains::ideal(kp, ti, td).unwrap(), &mut t).unwrap();
+        prop_assert!(ise.is_finite());
+        prop_assert!(t.u.iter().all(|&u| (paper::U_MIN..=paper::U_MAX).contains(&u)));
+    }
+}
