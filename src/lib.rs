@@ -1,1 +1,150 @@
-//! placeholder
+//! # emtd3-lab
+//!
+//! What reproduces the paper: the two case studies as presets, figures (SVG and PNG through
+//! plotters with a bundled DejaVu Sans font, so no system font library is needed), CSV output and
+//! small statistics helpers shared by the examples, benches and integration tests.
+//!
+//! ```
+//! use emtd3_lab::Case;
+//! let case: Case = "1".parse()?;
+//! assert_eq!(case.gain_box().hi(), [15.0, 15.0, 10.0]);
+//! # Ok::<(), emtd3_lab::LabError>(())
+//! ```
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod plot;
+pub mod stats;
+
+use std::fmt;
+use std::path::Path;
+use std::str::FromStr;
+
+use pid_plant::{ClosedLoop, GainBox, paper};
+
+/// Errors of the lab's helpers.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LabError {
+    /// A case other than 1 or 2.
+    #[error("unknown case {0:?}: expected 1 or 2")]
+    UnknownCase(String),
+    /// A plant or loop error.
+    #[error(transparent)]
+    Plant(#[from] pid_plant::PlantError),
+    /// Writing a file failed.
+    #[error("i/o error on {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Drawing a figure failed.
+    #[error("plotting failed for {path}: {message}")]
+    Plot {
+        /// The file.
+        path: String,
+        /// The backend's message.
+        message: String,
+    },
+    /// A command-line flag was wrong.
+    #[error("bad command line: {0}")]
+    Cli(String),
+}
+
+impl From<lexopt::Error> for LabError {
+    fn from(e: lexopt::Error) -> Self {
+        LabError::Cli(e.to_string())
+    }
+}
+
+/// The paper's two case studies (§IV-A and §IV-B): the same loop, two gain boxes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Case {
+    /// `[0,15]×[0,15]×[0,10]`.
+    I,
+    /// `[0,20]³`.
+    II,
+}
+
+impl Case {
+    /// The paper's closed loop (the same for both cases).
+    pub fn closed_loop(self) -> Result<ClosedLoop, LabError> {
+        Ok(paper::closed_loop()?)
+    }
+    /// The case's gain box.
+    pub fn gain_box(self) -> GainBox {
+        match self {
+            Case::I => paper::case_i_box(),
+            Case::II => paper::case_ii_box(),
+        }
+    }
+    /// `1` or `2`.
+    pub fn number(self) -> u8 {
+        match self {
+            Case::I => 1,
+            Case::II => 2,
+        }
+    }
+}
+
+impl FromStr for Case {
+    type Err = LabError;
+    fn from_str(s: &str) -> Result<Self, LabError> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "1" | "i" => Ok(Case::I),
+            "2" | "ii" => Ok(Case::II),
+            _ => Err(LabError::UnknownCase(s.to_string())),
+        }
+    }
+}
+
+impl fmt::Display for Case {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Case {}", if *self == Case::I { "I" } else { "II" })
+    }
+}
+
+/// Creates `dir` (and parents).
+pub fn ensure_dir(dir: &Path) -> Result<(), LabError> {
+    std::fs::create_dir_all(dir).map_err(|source| LabError::Io { path: dir.display().to_string(), source })
+}
+
+/// Writes a CSV file: one header row, then one row per record.
+///
+/// ```
+/// let dir = std::env::temp_dir().join("emtd3-lab-doc-csv");
+/// emtd3_lab::write_csv(&dir.join("a.csv"), &["n", "y"], (0..3).map(|n| vec![n as f64, 2.0 * n as f64]))?;
+/// assert!(std::fs::read_to_string(dir.join("a.csv")).unwrap().starts_with("n,y\n0,0\n"));
+/// # Ok::<(), emtd3_lab::LabError>(())
+/// ```
+pub fn write_csv(path: &Path, header: &[&str], rows: impl IntoIterator<Item = Vec<f64>>) -> Result<(), LabError> {
+    use std::fmt::Write as _;
+    let mut out = header.join(",");
+    out.push('\n');
+    for row in rows {
+        let mut first = true;
+        for v in row {
+            if !first {
+                out.push(',');
+            }
+            first = false;
+            let _ = write!(out, "{v}");
+        }
+        out.push('\n');
+    }
+    if let Some(parent) = path.parent() {
+        ensure_dir(parent)?;
+    }
+    std::fs::write(path, out).map_err(|source| LabError::Io { path: path.display().to_string(), source })
+}
+
+/// Writes a value as pretty JSON.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), LabError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| LabError::Cli(e.to_string()))?;
+    if let Some(parent) = path.parent() {
+        ensure_dir(parent)?;
+    }
+    std::fs::write(path, text + "\n").map_err(|source| LabError::Io { path: path.display().to_string(), source })
+}

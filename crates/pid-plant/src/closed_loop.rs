@@ -147,6 +147,73 @@ pub struct Trajectory {
     delay: Option<DeadTime>,
 }
 
+/// One sampled plant, as the loop sees it: `y = C x + D w`, then `x ← A x + B w`.
+trait Kernel {
+    fn output(&self, w: f64) -> f64;
+    fn advance(&mut self, w: f64);
+}
+
+/// A plant of order `N` on stack arrays.
+struct Fixed<const N: usize> {
+    a: [[f64; N]; N],
+    b: [f64; N],
+    c: [f64; N],
+    d: f64,
+    x: [f64; N],
+}
+
+impl<const N: usize> Fixed<N> {
+    fn new(p: &DiscretePlant) -> Self {
+        Self {
+            a: core::array::from_fn(|i| core::array::from_fn(|j| p.a()[i * N + j])),
+            b: core::array::from_fn(|i| p.b()[i]),
+            c: core::array::from_fn(|i| p.c()[i]),
+            d: p.feedthrough(),
+            x: [0.0; N],
+        }
+    }
+}
+
+impl<const N: usize> Kernel for Fixed<N> {
+    #[inline(always)]
+    fn output(&self, w: f64) -> f64 {
+        let mut y = self.d * w;
+        for i in 0..N {
+            y += self.c[i] * self.x[i];
+        }
+        y
+    }
+    #[inline(always)]
+    fn advance(&mut self, w: f64) {
+        let x = self.x;
+        for i in 0..N {
+            let mut acc = self.b[i] * w;
+            for j in 0..N {
+                acc += self.a[i][j] * x[j];
+            }
+            self.x[i] = acc;
+        }
+    }
+}
+
+/// A plant of any order on heap slices.
+struct Dynamic<'a> {
+    plant: &'a DiscretePlant,
+    x: &'a mut [f64],
+    tmp: &'a mut [f64],
+}
+
+impl Kernel for Dynamic<'_> {
+    #[inline(always)]
+    fn output(&self, w: f64) -> f64 {
+        self.plant.output(self.x, w)
+    }
+    #[inline(always)]
+    fn advance(&mut self, w: f64) {
+        self.plant.advance(self.x, self.tmp, w);
+    }
+}
+
 impl Trajectory {
     /// An empty trajectory with room for `k` samples.
     pub fn with_capacity(k: usize) -> Self {
@@ -165,12 +232,6 @@ impl Trajectory {
     /// `true` before the first run.
     pub fn is_empty(&self) -> bool {
         self.y.is_empty()
-    }
-    fn clear(&mut self) {
-        self.y.clear();
-        self.u.clear();
-        self.y_sp.clear();
-        self.e.clear();
     }
 }
 
@@ -274,54 +335,90 @@ impl ClosedLoop {
     /// ISE exceeds `bound` (ISE only grows with `n`). Searches use it to skip hopeless gains.
     pub fn simulate_bounded(&self, gains: PidGains, traj: &mut Trajectory, bound: f64) -> Result<Option<f64>> {
         let mut pid = Pid::new(gains, self.options, self.plant.dt(), Some(self.actuator))?;
-        let n = self.plant.order();
-        traj.clear();
-        traj.x.clear();
-        traj.x.resize(n, 0.0);
-        traj.tmp.clear();
-        traj.tmp.resize(n, 0.0);
+        let h = self.horizon;
+        // Size the buffers once (no allocation when they are already this large).
+        for v in [&mut traj.y, &mut traj.u, &mut traj.y_sp, &mut traj.e] {
+            v.clear();
+            v.resize(h, 0.0);
+        }
         let d = self.plant.delay_samples();
         let mut line = traj.delay.take().unwrap_or_else(|| DeadTime::new(d));
         line.reset(d);
-        let result = self.run(&mut pid, &mut line, traj, bound);
+        // Small plants run on stack arrays the compiler keeps in registers; larger ones on slices.
+        let (done, result) = match self.plant.order() {
+            0 => self.run(Fixed::<0>::new(&self.plant), &mut pid, &mut line, traj, bound),
+            1 => self.run(Fixed::<1>::new(&self.plant), &mut pid, &mut line, traj, bound),
+            2 => self.run(Fixed::<2>::new(&self.plant), &mut pid, &mut line, traj, bound),
+            3 => self.run(Fixed::<3>::new(&self.plant), &mut pid, &mut line, traj, bound),
+            4 => self.run(Fixed::<4>::new(&self.plant), &mut pid, &mut line, traj, bound),
+            n => {
+                let (mut x, mut tmp) = (core::mem::take(&mut traj.x), core::mem::take(&mut traj.tmp));
+                x.clear();
+                x.resize(n, 0.0);
+                tmp.clear();
+                tmp.resize(n, 0.0);
+                let out = self.run(
+                    Dynamic { plant: &self.plant, x: &mut x, tmp: &mut tmp },
+                    &mut pid,
+                    &mut line,
+                    traj,
+                    bound,
+                );
+                (traj.x, traj.tmp) = (x, tmp);
+                out
+            }
+        };
+        for v in [&mut traj.y, &mut traj.u, &mut traj.y_sp, &mut traj.e] {
+            v.truncate(done);
+        }
         traj.delay = Some(line);
         result
     }
 
-    fn run(&self, pid: &mut Pid, line: &mut DeadTime, traj: &mut Trajectory, bound: f64) -> Result<Option<f64>> {
-        let plant = &self.plant;
+    /// The loop of the crate-level convention. Returns the number of samples written and the result.
+    #[inline(always)]
+    fn run<P: Kernel>(
+        &self,
+        mut plant: P,
+        pid: &mut Pid,
+        line: &mut DeadTime,
+        traj: &mut Trajectory,
+        bound: f64,
+    ) -> (usize, Result<Option<f64>>) {
+        let h = self.horizon;
+        let (ys, us, sps, es) = (&mut traj.y[..h], &mut traj.u[..h], &mut traj.y_sp[..h], &mut traj.e[..h]);
         let mut sp = self.setpoint.cursor();
         let (mut dist, dist_at_input) = match &self.disturbance {
             Some(d) => (Some(d.profile.cursor()), d.input == DisturbanceInput::PlantInput),
             None => (None, false),
         };
-        let feedthrough = plant.feedthrough() != 0.0;
+        let feedthrough = self.plant.feedthrough() != 0.0;
         let mut ise = 0.0;
-        for k in 0..self.horizon {
+        for k in 0..h {
             let disturbance = dist.as_mut().map_or(0.0, |c| c.at(k));
             let (load, out_dist) = if dist_at_input { (disturbance, 0.0) } else { (0.0, disturbance) };
             // Measure y_k (with feedthrough: of the input already on its way, u_{k−d}).
             let w_known = if feedthrough { line.peek() + load } else { 0.0 };
-            let y = plant.output(&traj.x, w_known) + out_dist;
-            if !(y.abs() <= DIVERGENCE_BOUND) {
-                return Err(PlantError::Diverged { sample: k, value: y });
+            let y = plant.output(w_known) + out_dist;
+            if y.is_nan() || y.abs() > DIVERGENCE_BOUND {
+                return (k, Err(PlantError::Diverged { sample: k, value: y }));
             }
             let r = sp.at(k);
             let e = r - y;
             let u = pid.update(r, y);
             ise += e * e;
+            ys[k] = y;
+            us[k] = u;
+            sps[k] = r;
+            es[k] = e;
             if ise > bound {
-                return Ok(None);
+                return (k + 1, Ok(None));
             }
-            traj.y.push(y);
-            traj.u.push(u);
-            traj.y_sp.push(r);
-            traj.e.push(e);
             // u_k enters the delay line; the plant receives u_{k−d}.
             let w = line.shift(u) + load;
-            plant.advance(&mut traj.x, &mut traj.tmp, w);
+            plant.advance(w);
         }
-        Ok(Some(ise))
+        (h, Ok(Some(ise)))
     }
 
     /// Convenience: ISE of one run, or `f64::INFINITY` if the run diverged (for searches).

@@ -15,7 +15,7 @@ use crate::error::{PlantError, Result};
 /// `θ_m`: the largest `‖A‖₁` for which the degree-`m` Padé approximant is accurate to unit roundoff.
 const THETA: [(usize, f64); 5] = [
     (3, 1.495_585_217_958_292e-2),
-    (5, 2.539_398_330_063_230e-1),
+    (5, 2.539_398_330_063_23e-1),
     (7, 9.504_178_996_162_932e-1),
     (9, 2.097_847_961_257_068),
     (13, 5.371_920_351_148_152),

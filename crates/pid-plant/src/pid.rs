@@ -184,9 +184,10 @@ impl PidOptions {
 pub struct Pid {
     kp: f64,
     ki: f64,
-    kd: f64,
     dt: f64,
     filter_a: f64,
+    /// `(1 − a) Kd / Δt`, the derivative's coefficient on `Δe`.
+    kd_gain: f64,
     options: PidOptions,
     limits: Option<Saturation>,
     integral: f64,
@@ -222,9 +223,9 @@ impl Pid {
         Ok(Self {
             kp,
             ki,
-            kd,
             dt,
             filter_a,
+            kd_gain: (1.0 - filter_a) * kd / dt,
             options,
             limits,
             integral: 0.0,
@@ -257,8 +258,7 @@ impl Pid {
         };
         self.prev_e = e;
         self.prev_y = Some(measurement);
-        let a = self.filter_a;
-        let d = a * self.derivative + (1.0 - a) * self.kd * delta / self.dt;
+        let d = self.filter_a * self.derivative + self.kd_gain * delta;
         self.derivative = d;
         let p = self.kp * e;
         let candidate = self.integral + self.ki * e;

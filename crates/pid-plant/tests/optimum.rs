@@ -28,7 +28,7 @@ fn grid_matches_brute_force_and_polish_improves() {
     assert_eq!(opt.grid_gains, best.1);
     assert!(opt.ise <= opt.grid_ise);
     assert!(bounds.contains(opt.gains));
-    assert_eq!(opt.evaluations > 16 * 16 * 11, true);
+    assert!(opt.evaluations > 16 * 16 * 11);
     // The polished point really has the ISE it claims.
     assert_eq!(lp.ise_or_inf(floored_gains(opt.gains, DEFAULT_TI_MIN).unwrap(), &mut t), opt.ise);
 }

@@ -1,0 +1,88 @@
+//! Evaluates one set of PID gains on the paper's loop.
+//!
+//! ```text
+//! cargo run --release --example evaluate -- --case 1 --kp 2 --ti 5 --td 1 [--json] [--setpoint 7.5] [--horizon 200]
+//! ```
+//!
+//! `τI` below the environment's floor (0.01 s) is raised to it, as the tuning environment does;
+//! the JSON says so in `ti_floored`.
+
+use emtd3_lab::{Case, LabError};
+use pid_plant::{ClosedLoop, DEFAULT_TI_MIN, Metrics, PidOptions, Profile, Trajectory, floored_gains};
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<(), LabError> {
+    use lexopt::prelude::*;
+    let (mut case, mut kp, mut ti, mut td, mut json) = (Case::I, None, None, None, false);
+    let (mut setpoint, mut horizon) = (None, None);
+    let mut parser = lexopt::Parser::from_env();
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("case") => case = parser.value()?.string()?.parse()?,
+            Long("kp") => kp = Some(parser.value()?.parse::<f64>()?),
+            Long("ti") => ti = Some(parser.value()?.parse::<f64>()?),
+            Long("td") => td = Some(parser.value()?.parse::<f64>()?),
+            Long("setpoint") => setpoint = Some(parser.value()?.parse::<f64>()?),
+            Long("horizon") => horizon = Some(parser.value()?.parse::<usize>()?),
+            Long("json") => json = true,
+            Long("help") | Short('h') => {
+                println!("usage: evaluate --case 1|2 --kp KP --ti TI --td TD [--json] [--setpoint R] [--horizon K]");
+                return Ok(());
+            }
+            _ => return Err(arg.unexpected().into()),
+        }
+    }
+    let need = |v: Option<f64>, name: &str| v.ok_or_else(|| LabError::Cli(format!("--{name} is required")));
+    let (kp, ti, td) = (need(kp, "kp")?, need(ti, "ti")?, need(td, "td")?);
+    let mut lp = case.closed_loop()?;
+    if setpoint.is_some() || horizon.is_some() {
+        let sp = Profile::constant(setpoint.unwrap_or(pid_plant::paper::SETPOINT))?;
+        lp = ClosedLoop::new(
+            lp.plant().clone(),
+            lp.actuator(),
+            PidOptions::default(),
+            sp,
+            horizon.unwrap_or(lp.horizon()),
+        )?;
+    }
+    let gains = floored_gains([kp, ti, td], DEFAULT_TI_MIN)
+        .ok_or_else(|| LabError::Cli(format!("gains must be finite and >= 0, got kp={kp} ti={ti} td={td}")))?;
+    let mut traj = Trajectory::with_capacity(lp.horizon());
+    let outcome = lp.simulate(gains, &mut traj);
+    let m = Metrics::from_trajectory(&traj, lp.dt());
+    let ti_used = ti.max(DEFAULT_TI_MIN);
+    let diverged = outcome.is_err();
+    if json {
+        let v = serde_json::json!({
+            "case": case.number(), "kp": kp, "ti": ti_used, "td": td, "ti_floored": ti < DEFAULT_TI_MIN,
+            "ise": if diverged { None } else { Some(m.ise) }, "iae": m.iae, "itae": m.itae, "overshoot": m.overshoot,
+            "rise_time": m.rise_time, "settling_time": m.settling_time, "steady_state_error": m.steady_state_error,
+            "total_variation": m.total_variation, "diverged": diverged,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{case}, gains Kp = {kp}, τI = {ti_used}{}, τD = {td}",
+            if ti < DEFAULT_TI_MIN { " (floored)" } else { "" }
+        );
+        if let Err(e) = outcome {
+            println!("  {e}");
+        }
+        let opt = |v: Option<f64>| v.map_or("not reached".to_string(), |t| format!("{t:.2} s"));
+        println!("  ISE                {:>12.4}", m.ise);
+        println!("  IAE                {:>12.4}", m.iae);
+        println!("  ITAE               {:>12.4}", m.itae);
+        println!("  overshoot          {:>11.2} %", 100.0 * m.overshoot);
+        println!("  rise time (10-90%) {:>12}", opt(m.rise_time));
+        println!("  settling time (2%) {:>12}", opt(m.settling_time));
+        println!("  steady-state error {:>12.4}", m.steady_state_error);
+        println!("  total variation u  {:>12.4}", m.total_variation);
+    }
+    Ok(())
+}

@@ -1,0 +1,82 @@
+//! The ISE-optimal gains of a case's box (the paper's "pentagram"), beside the classical rules.
+//!
+//! ```text
+//! cargo run --release --example optimum -- --case 1 [--json] [--step 0.1] [--threads N]
+//! ```
+
+use std::time::Instant;
+
+use emtd3_lab::{Case, LabError};
+use pid_plant::{DEFAULT_TI_MIN, OptimumSearch, Trajectory, find_optimum, floored_gains, paper, tuning};
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<(), LabError> {
+    use lexopt::prelude::*;
+    let (mut case, mut json, mut step, mut threads) = (Case::I, false, 0.1, None);
+    let mut parser = lexopt::Parser::from_env();
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("case") => case = parser.value()?.string()?.parse()?,
+            Long("json") => json = true,
+            Long("step") => step = parser.value()?.parse::<f64>()?,
+            Long("threads") => threads = Some(parser.value()?.parse::<usize>()?),
+            Long("help") | Short('h') => {
+                println!("usage: optimum --case 1|2 [--json] [--step 0.1] [--threads N]");
+                return Ok(());
+            }
+            _ => return Err(arg.unexpected().into()),
+        }
+    }
+    let lp = case.closed_loop()?;
+    let search = OptimumSearch { step: [step; 3], ..OptimumSearch::default() };
+    let start = Instant::now();
+    let opt = match threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| LabError::Cli(e.to_string()))?
+            .install(|| find_optimum(&lp, &case.gain_box(), &search))?,
+        None => find_optimum(&lp, &case.gain_box(), &search)?,
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    if json {
+        let v = serde_json::json!({
+            "case": case.number(), "kp": opt.gains[0], "ti": opt.gains[1], "td": opt.gains[2], "ise": opt.ise,
+            "grid": {"kp": opt.grid_gains[0], "ti": opt.grid_gains[1], "td": opt.grid_gains[2], "ise": opt.grid_ise},
+            "step": step, "evaluations": opt.evaluations, "seconds": seconds,
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    let bx = case.gain_box();
+    println!(
+        "{case}: box Kp ∈ [{}, {}], τI ∈ [{}, {}], τD ∈ [{}, {}], grid step {step}",
+        bx.lo()[0],
+        bx.hi()[0],
+        bx.lo()[1],
+        bx.hi()[1],
+        bx.lo()[2],
+        bx.hi()[2]
+    );
+    println!("{:<18} {:>9} {:>9} {:>9} {:>12} {:>9}", "method", "Kp", "τI", "τD", "ISE", "ratio");
+    let row = |name: &str, g: [f64; 3], ise: f64| {
+        println!("{name:<18} {:>9.4} {:>9.4} {:>9.4} {:>12.4} {:>9.4}", g[0], g[1], g[2], ise, ise / opt.ise);
+    };
+    row("optimum", opt.gains, opt.ise);
+    row("grid best", opt.grid_gains, opt.grid_ise);
+    let plant = paper::plant()?;
+    let mut traj = Trajectory::with_capacity(lp.horizon());
+    for rule in tuning::Rule::ALL {
+        let g = tuning::tune(rule, &plant)?;
+        let ise = floored_gains(g, DEFAULT_TI_MIN).map_or(f64::INFINITY, |g| lp.ise_or_inf(g, &mut traj));
+        row(rule.name(), g, ise);
+    }
+    println!("{} closed-loop runs in {seconds:.2} s", opt.evaluations);
+    Ok(())
+}
