@@ -1,0 +1,54 @@
+//! Forward + backward of the networks EMTD3 trains, at the paper's shapes and larger.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use faer::Mat;
+use nn_lite::{Adam, AdamConfig, MlpConfig, Workspace};
+
+/// Multiply-adds of forward + backward (3 products per layer: Z, ∂W, ∂X) → FLOPs (×2).
+fn flops(sizes: &[usize], batch: usize) -> u64 {
+    sizes.windows(2).map(|w| 3 * 2 * (batch * w[0] * w[1]) as u64).sum()
+}
+
+fn forward_backward(c: &mut Criterion) {
+    let mut g = c.benchmark_group("mlp");
+    for (name, sizes, batch) in [
+        ("critic_33_64_64_1_b40", vec![33, 64, 64, 1], 40),
+        ("actor_30_64_64_3_b40", vec![30, 64, 64, 3], 40),
+        ("critic_33_256_256_1_b256", vec![33, 256, 256, 1], 256),
+    ] {
+        let net = MlpConfig::new(&sizes).build(0).unwrap();
+        let x = Mat::from_fn(batch, sizes[0], |i, j| ((i * 31 + j * 7) % 13) as f64 / 13.0 - 0.5);
+        let d = Mat::from_fn(batch, *sizes.last().unwrap(), |i, _| (i % 5) as f64 * 0.01);
+        let mut ws = Workspace::default();
+        let mut grads = net.zero_grad();
+        g.throughput(Throughput::Elements(flops(&sizes, batch)));
+        g.bench_function(format!("{name}/forward_backward"), |b| {
+            b.iter(|| {
+                net.forward(black_box(x.as_ref()), &mut ws).unwrap();
+                net.backward(&mut ws, d.as_ref(), Some(&mut grads)).unwrap();
+            })
+        });
+        g.throughput(Throughput::Elements(flops(&sizes, batch) / 3));
+        g.bench_function(format!("{name}/forward"), |b| {
+            b.iter(|| net.forward(black_box(x.as_ref()), &mut ws).unwrap().nrows())
+        });
+        // Non-zero gradients: exactly-zero entries (dead ReLUs under a fixed input) make Adam's
+        // second moment decay into subnormal range over millions of identical steps, which
+        // measures the FPU's subnormal path rather than the optimiser.
+        grads
+            .as_mut_slice()
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, g)| *g = ((k * 37 % 101) as f64 - 50.0) * 1e-3 + 1e-4);
+        let mut p = net.clone();
+        let mut opt = Adam::for_mlp(AdamConfig::new(1e-3), &net).unwrap();
+        g.throughput(Throughput::Elements(net.num_params() as u64));
+        g.bench_function(format!("{name}/adam_step"), |b| b.iter(|| opt.step_mlp(&mut p, &grads).unwrap()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, forward_backward);
+criterion_main!(benches);

@@ -1,0 +1,178 @@
+//! Adam (Kingma & Ba, 2015) with bias correction, optional L2 weight decay and gradient clipping.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{NnError, Result, check_shape};
+use crate::mlp::{Gradients, Mlp};
+
+/// Adam's hyperparameters.
+///
+/// One step, with `g` the gradient (plus `λ θ` for weight decay, as `torch.optim.Adam`) after
+/// optional clipping of its global norm to `max_grad_norm`:
+///
+/// ```text
+/// m ← β₁ m + (1 − β₁) g          v ← β₂ v + (1 − β₂) g²
+/// m̂ = m / (1 − β₁ᵗ)               v̂ = v / (1 − β₂ᵗ)
+/// θ ← θ − lr · m̂ / (√v̂ + ε)
+/// ```
+///
+/// ```
+/// let cfg = nn_lite::AdamConfig::new(0.02);
+/// assert_eq!((cfg.beta1, cfg.beta2, cfg.eps), (0.9, 0.999, 1e-8));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f64,
+    /// First-moment decay `β₁`.
+    pub beta1: f64,
+    /// Second-moment decay `β₂`.
+    pub beta2: f64,
+    /// `ε` in the denominator.
+    pub eps: f64,
+    /// L2 weight decay `λ` (0: none).
+    pub weight_decay: f64,
+    /// Clip the gradient's global L2 norm to this value first (`None`: no clipping).
+    pub max_grad_norm: Option<f64>,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0, max_grad_norm: None }
+    }
+}
+
+impl AdamConfig {
+    /// The defaults with learning rate `lr`.
+    pub fn new(lr: f64) -> Self {
+        Self { lr, ..Self::default() }
+    }
+    /// Checks every value's domain.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what, value, expected| Err(NnError::InvalidConfig { what, value, expected });
+        if !(self.lr.is_finite() && self.lr >= 0.0) {
+            return bad("lr", self.lr, "finite and >= 0");
+        }
+        if !(0.0..1.0).contains(&self.beta1) {
+            return bad("beta1", self.beta1, "in [0, 1)");
+        }
+        if !(0.0..1.0).contains(&self.beta2) {
+            return bad("beta2", self.beta2, "in [0, 1)");
+        }
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return bad("eps", self.eps, "finite and > 0");
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return bad("weight_decay", self.weight_decay, "finite and >= 0");
+        }
+        if let Some(c) = self.max_grad_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return bad("max_grad_norm", c, "finite and > 0");
+        }
+        Ok(())
+    }
+}
+
+/// Adam's state for one parameter vector.
+///
+/// ```
+/// use nn_lite::{Adam, AdamConfig};
+/// let mut p = vec![1.0];
+/// let mut opt = Adam::new(AdamConfig::new(0.1), 1)?;
+/// opt.step(&mut p, &[2.0])?;
+/// // First step: m̂ = g, v̂ = g², so θ moves by lr·g/(|g| + ε) ≈ lr.
+/// assert!((p[0] - 0.9).abs() < 1e-7);
+/// # Ok::<(), nn_lite::NnError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    config: AdamConfig,
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: u64,
+}
+
+impl Adam {
+    /// State for `n` parameters.
+    pub fn new(config: AdamConfig, n: usize) -> Result<Self> {
+        config.validate()?;
+        Ok(Self { config, m: vec![0.0; n], v: vec![0.0; n], t: 0 })
+    }
+    /// State sized for `net`.
+    pub fn for_mlp(config: AdamConfig, net: &Mlp) -> Result<Self> {
+        Self::new(config, net.num_params())
+    }
+    /// The hyperparameters.
+    pub fn config(&self) -> &AdamConfig {
+        &self.config
+    }
+    /// Changes the learning rate (schedules).
+    pub fn set_lr(&mut self, lr: f64) -> Result<()> {
+        AdamConfig { lr, ..self.config }.validate()?;
+        self.config.lr = lr;
+        Ok(())
+    }
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// One update of `params` with `grads`. Errors on a length mismatch or a non-finite gradient
+    /// (nothing is changed then).
+    pub fn step(&mut self, params: &mut [f64], grads: &[f64]) -> Result<()> {
+        check_shape("Adam::step params", params.len(), 1, self.m.len(), 1)?;
+        check_shape("Adam::step grads", grads.len(), 1, self.m.len(), 1)?;
+        let mut sq = 0.0;
+        for (index, &g) in grads.iter().enumerate() {
+            if !g.is_finite() {
+                return Err(NnError::NonFinite { context: "Adam gradient", index, value: g });
+            }
+            sq += g * g;
+        }
+        let c = self.config;
+        let scale = match c.max_grad_norm {
+            Some(max) if sq.sqrt() > max => max / (sq.sqrt() + 1e-6),
+            _ => 1.0,
+        };
+        self.t += 1;
+        let t = self.t as i32;
+        let (bc1, bc2) = (1.0 - c.beta1.powi(t), 1.0 - c.beta2.powi(t));
+        let step = c.lr / bc1;
+        let inv_sqrt_bc2 = 1.0 / bc2.sqrt();
+        for k in 0..params.len() {
+            let g = grads[k] * scale + c.weight_decay * params[k];
+            let m = c.beta1 * self.m[k] + (1.0 - c.beta1) * g;
+            let v = c.beta2 * self.v[k] + (1.0 - c.beta2) * g * g;
+            self.m[k] = m;
+            self.v[k] = v;
+            params[k] -= step * m / (v.sqrt() * inv_sqrt_bc2 + c.eps);
+        }
+        Ok(())
+    }
+
+    /// [`Adam::step`] on a network with its gradients.
+    pub fn step_mlp(&mut self, net: &mut Mlp, grads: &Gradients) -> Result<()> {
+        self.step(net.params_mut(), grads.as_slice())
+    }
+}
+
+/// `target ← (1 − τ) target + τ online`, `τ ∈ [0, 1]`.
+///
+/// ```
+/// let mut t = vec![0.0, 10.0];
+/// nn_lite::polyak_update(&mut t, &[1.0, 0.0], 0.25)?;
+/// assert_eq!(t, vec![0.25, 7.5]);
+/// # Ok::<(), nn_lite::NnError>(())
+/// ```
+pub fn polyak_update(target: &mut [f64], online: &[f64], tau: f64) -> Result<()> {
+    if !(0.0..=1.0).contains(&tau) {
+        return Err(NnError::InvalidConfig { what: "tau", value: tau, expected: "in [0, 1]" });
+    }
+    check_shape("polyak_update", online.len(), 1, target.len(), 1)?;
+    let keep = 1.0 - tau;
+    for (t, &o) in target.iter_mut().zip(online) {
+        *t = keep * *t + tau * o;
+    }
+    Ok(())
+}
