@@ -140,13 +140,11 @@ impl Adam {
         let (bc1, bc2) = (1.0 - c.beta1.powi(t), 1.0 - c.beta2.powi(t));
         let step = c.lr / bc1;
         let inv_sqrt_bc2 = 1.0 / bc2.sqrt();
-        for k in 0..params.len() {
-            let g = grads[k] * scale + c.weight_decay * params[k];
-            let m = c.beta1 * self.m[k] + (1.0 - c.beta1) * g;
-            let v = c.beta2 * self.v[k] + (1.0 - c.beta2) * g * g;
-            self.m[k] = m;
-            self.v[k] = v;
-            params[k] -= step * m / (v.sqrt() * inv_sqrt_bc2 + c.eps);
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+            let g = g * scale + c.weight_decay * *p;
+            *m = c.beta1 * *m + (1.0 - c.beta1) * g;
+            *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
+            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + c.eps);
         }
         Ok(())
     }
