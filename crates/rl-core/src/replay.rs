@@ -1,0 +1,200 @@
+//! Experience replay.
+
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, RlError, check_finite, check_len};
+
+/// One transition `(s, a, r, s', terminated)`, borrowed. Actions are in the agent's `[-1, 1]` units.
+///
+/// ```
+/// let t = rl_core::Transition { observation: &[0.0], action: &[0.5], reward: 1.0, next_observation: &[1.0], terminated: false };
+/// assert_eq!(t.action, &[0.5]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition<'a> {
+    /// `s`.
+    pub observation: &'a [f64],
+    /// `a`.
+    pub action: &'a [f64],
+    /// `r`.
+    pub reward: f64,
+    /// `s'`.
+    pub next_observation: &'a [f64],
+    /// `s'` is terminal (no bootstrapping). A truncation is *not* terminal.
+    pub terminated: bool,
+}
+
+/// A sampled minibatch in row-major storage (row `k` is transition `k`), owned by the caller and
+/// refilled in place by [`ReplayBuffer::sample`].
+///
+/// ```
+/// let b = rl_core::Batch::new(40, 30, 3);
+/// assert_eq!(b.observations.len(), 40 * 30);
+/// ```
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Batch {
+    /// Batch size.
+    pub size: usize,
+    /// `B × obs_dim`.
+    pub observations: Vec<f64>,
+    /// `B × action_dim`.
+    pub actions: Vec<f64>,
+    /// `B`.
+    pub rewards: Vec<f64>,
+    /// `B × obs_dim`.
+    pub next_observations: Vec<f64>,
+    /// `1.0` where `s'` is terminal, else `0.0` (so `1 − done` masks the bootstrap).
+    pub dones: Vec<f64>,
+}
+
+impl Batch {
+    /// Zeroed storage for `size` transitions.
+    pub fn new(size: usize, obs_dim: usize, action_dim: usize) -> Self {
+        let mut b = Self::default();
+        b.resize(size, obs_dim, action_dim);
+        b
+    }
+    /// Resizes (allocates only when growing beyond the current capacity).
+    pub fn resize(&mut self, size: usize, obs_dim: usize, action_dim: usize) {
+        self.size = size;
+        self.observations.resize(size * obs_dim, 0.0);
+        self.actions.resize(size * action_dim, 0.0);
+        self.rewards.resize(size, 0.0);
+        self.next_observations.resize(size * obs_dim, 0.0);
+        self.dones.resize(size, 0.0);
+    }
+}
+
+/// A store of transitions that can be sampled.
+///
+/// Object-safe, so agents take `&dyn ReplayBuffer` and any buffer (uniform, prioritised, on
+/// disk) plugs in.
+pub trait ReplayBuffer {
+    /// Length of an observation.
+    fn observation_dim(&self) -> usize;
+    /// Length of an action.
+    fn action_dim(&self) -> usize;
+    /// Transitions stored.
+    fn len(&self) -> usize;
+    /// `len() == 0`.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Maximum number stored.
+    fn capacity(&self) -> usize;
+    /// Stores a transition (the oldest is overwritten when full).
+    fn push(&mut self, t: Transition<'_>) -> Result<()>;
+    /// Fills `batch` with `batch_size` transitions drawn from `rng`. Errors on an empty buffer or
+    /// `batch_size = 0`. Allocation-free when `batch` already has the size.
+    fn sample(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()>;
+}
+
+/// A ring buffer over contiguous storage; uniform sampling **with replacement** (so a batch may
+/// be larger than the buffer early in training, as in Table I, where updates start at once).
+///
+/// ```
+/// use rl_core::{Batch, ReplayBuffer, Transition, UniformReplay};
+/// use rand::SeedableRng;
+/// let mut buf = UniformReplay::new(100, 2, 1)?;
+/// buf.push(Transition { observation: &[1.0, 2.0], action: &[0.5], reward: -3.0, next_observation: &[2.0, 3.0], terminated: false })?;
+/// let mut batch = Batch::default();
+/// buf.sample(4, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0), &mut batch)?;
+/// assert_eq!(batch.rewards, vec![-3.0; 4]);
+/// # Ok::<(), rl_core::RlError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UniformReplay {
+    capacity: usize,
+    obs_dim: usize,
+    action_dim: usize,
+    len: usize,
+    /// Next slot to write.
+    head: usize,
+    observations: Vec<f64>,
+    actions: Vec<f64>,
+    rewards: Vec<f64>,
+    next_observations: Vec<f64>,
+    dones: Vec<f64>,
+}
+
+impl UniformReplay {
+    /// A buffer of `capacity ≥ 1` transitions; all storage is allocated here, once.
+    pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
+        if capacity == 0 {
+            return Err(RlError::InvalidConfig { what: "replay capacity", value: 0.0, expected: ">= 1" });
+        }
+        Ok(Self {
+            capacity,
+            obs_dim,
+            action_dim,
+            len: 0,
+            head: 0,
+            observations: vec![0.0; capacity * obs_dim],
+            actions: vec![0.0; capacity * action_dim],
+            rewards: vec![0.0; capacity],
+            next_observations: vec![0.0; capacity * obs_dim],
+            dones: vec![0.0; capacity],
+        })
+    }
+
+    /// The stored reward of slot `i` in insertion order (`0` = oldest still stored).
+    pub fn reward_at(&self, i: usize) -> Option<f64> {
+        (i < self.len).then(|| self.rewards[(self.head + self.capacity - self.len + i) % self.capacity])
+    }
+}
+
+impl ReplayBuffer for UniformReplay {
+    fn observation_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    fn len(&self) -> usize {
+        self.len
+    }
+    fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    fn push(&mut self, t: Transition<'_>) -> Result<()> {
+        check_len("UniformReplay::push observation", self.obs_dim, t.observation.len())?;
+        check_len("UniformReplay::push action", self.action_dim, t.action.len())?;
+        check_len("UniformReplay::push next observation", self.obs_dim, t.next_observation.len())?;
+        check_finite("UniformReplay::push observation", t.observation)?;
+        check_finite("UniformReplay::push action", t.action)?;
+        check_finite("UniformReplay::push reward", &[t.reward])?;
+        check_finite("UniformReplay::push next observation", t.next_observation)?;
+        let (i, o, a) = (self.head, self.obs_dim, self.action_dim);
+        self.observations[i * o..(i + 1) * o].copy_from_slice(t.observation);
+        self.actions[i * a..(i + 1) * a].copy_from_slice(t.action);
+        self.rewards[i] = t.reward;
+        self.next_observations[i * o..(i + 1) * o].copy_from_slice(t.next_observation);
+        self.dones[i] = f64::from(u8::from(t.terminated));
+        self.head = (self.head + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        Ok(())
+    }
+
+    fn sample(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()> {
+        if self.len == 0 {
+            return Err(RlError::EmptyBuffer);
+        }
+        if batch_size == 0 {
+            return Err(RlError::InvalidConfig { what: "batch_size", value: 0.0, expected: ">= 1" });
+        }
+        batch.resize(batch_size, self.obs_dim, self.action_dim);
+        let (o, a) = (self.obs_dim, self.action_dim);
+        for k in 0..batch_size {
+            // Slots 0..len are all filled (the ring only wraps once full).
+            let i = rng.random_range(0..self.len);
+            batch.observations[k * o..(k + 1) * o].copy_from_slice(&self.observations[i * o..(i + 1) * o]);
+            batch.actions[k * a..(k + 1) * a].copy_from_slice(&self.actions[i * a..(i + 1) * a]);
+            batch.rewards[k] = self.rewards[i];
+            batch.next_observations[k * o..(k + 1) * o].copy_from_slice(&self.next_observations[i * o..(i + 1) * o]);
+            batch.dones[k] = self.dones[i];
+        }
+        Ok(())
+    }
+}
