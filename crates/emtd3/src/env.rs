@@ -1,0 +1,253 @@
+//! The PID-tuning environment of paper §III-B.
+
+use pid_plant::{ClosedLoop, GainBox, PidGains, Trajectory, floored_gains};
+use rl_core::{BoxSpace, Env, RlError, Step};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Emtd3Error, Result};
+
+/// How the ISE is scaled into a reward for the networks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RewardScale {
+    /// `r = −ISE / ISE₀`, where `ISE₀` is the ISE of the same loop with no control (`u ≡ 0`):
+    /// the do-nothing controller scores −1 and the paper's optimum about −0.07. Dimensionless,
+    /// plant-independent, and known before any tuning.
+    ZeroControl,
+    /// `r = −ISE · scale`.
+    Fixed(f64),
+}
+
+/// Settings of [`PidTuningEnv`] (DESIGN §3).
+///
+/// ```
+/// let c = emtd3::PidEnvConfig::default();
+/// assert_eq!((c.stride, c.runs_per_episode, c.ti_min), (20, 10, 0.01));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PidEnvConfig {
+    /// The state keeps every `stride`-th sample of `y`, `u`, `y_sp` (the paper's `i`; 20 gives
+    /// `n_s = 30` for `K = 200`).
+    pub stride: usize,
+    /// Closed-loop runs per RL episode; the episode's end is a truncation (bootstrapping goes on).
+    /// Not in the paper; 10 by default.
+    pub runs_per_episode: usize,
+    /// `τI` is raised to this floor before a controller is built (τI = 0 divides by zero).
+    pub ti_min: f64,
+    /// ISE → reward scale.
+    pub reward_scale: RewardScale,
+    /// Reward of a run that diverges (or is worse than this), in reward units: `r ≥ −penalty`.
+    pub divergence_penalty: f64,
+    /// Observations are clipped to `±obs_clip` after scaling.
+    pub obs_clip: f64,
+}
+
+impl Default for PidEnvConfig {
+    fn default() -> Self {
+        Self {
+            stride: 20,
+            runs_per_episode: 10,
+            ti_min: pid_plant::DEFAULT_TI_MIN,
+            reward_scale: RewardScale::ZeroControl,
+            divergence_penalty: 10.0,
+            obs_clip: 10.0,
+        }
+    }
+}
+
+/// What a step reports beside the reward.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PidInfo {
+    /// The unscaled ISE of the run (`+∞` if it diverged).
+    pub ise: f64,
+    /// The ideal-form gains `[Kp, τI, τD]` actually used (τI floored).
+    pub gains: [f64; 3],
+    /// The run diverged.
+    pub diverged: bool,
+}
+
+/// One environment step = one whole closed-loop run with the action's gains (paper §III-B).
+///
+/// * action `a = [Kp, τI, τD]` inside the gain box;
+/// * state: every `stride`-th sample of `y`, `u` and `y_sp` from the last run, `y` and `y_sp`
+///   divided by `max(|y_sp|)`, `u` by `max(|u_min|, |u_max|)`, clipped to `±obs_clip`; after a
+///   reset, the state of the loop with no control (`u ≡ 0`);
+/// * reward `r = −ISE · scale` ([`RewardScale`]), floored at `−divergence_penalty`; the
+///   unscaled ISE is in [`PidInfo`];
+/// * an episode is `runs_per_episode` runs and ends in truncation, never termination.
+///
+/// ```
+/// use emtd3::{PidEnvConfig, PidTuningEnv};
+/// use pid_plant::paper;
+/// use rl_core::Env;
+/// let mut env = PidTuningEnv::new(paper::closed_loop()?, paper::case_i_box(), PidEnvConfig::default())?;
+/// assert_eq!(env.observation_dim(), 30);
+/// env.reset(0)?;
+/// let step = env.step(&[2.8, 12.7, 5.3])?;
+/// assert!((step.info.ise - 797.49).abs() < 0.01);
+/// assert!(step.reward < 0.0 && step.reward > -0.1);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct PidTuningEnv {
+    lp: ClosedLoop,
+    gain_box: GainBox,
+    space: BoxSpace,
+    config: PidEnvConfig,
+    traj: Trajectory,
+    scale: f64,
+    y_scale: f64,
+    u_scale: f64,
+    samples: usize,
+    reset_obs: Vec<f64>,
+    runs: usize,
+}
+
+impl PidTuningEnv {
+    /// An environment over `lp` with actions in `gain_box`.
+    pub fn new(lp: ClosedLoop, gain_box: GainBox, config: PidEnvConfig) -> Result<Self> {
+        let bad = |what, value: f64, expected| Err(Emtd3Error::InvalidConfig { what, value, expected });
+        if config.stride == 0 {
+            return bad("stride", 0.0, ">= 1");
+        }
+        if config.runs_per_episode == 0 {
+            return bad("runs_per_episode", 0.0, ">= 1");
+        }
+        if !(config.ti_min.is_finite() && config.ti_min > 0.0) {
+            return bad("ti_min", config.ti_min, "finite and > 0");
+        }
+        if !(config.divergence_penalty.is_finite() && config.divergence_penalty > 0.0) {
+            return bad("divergence_penalty", config.divergence_penalty, "finite and > 0");
+        }
+        if !(config.obs_clip.is_finite() && config.obs_clip > 0.0) {
+            return bad("obs_clip", config.obs_clip, "finite and > 0");
+        }
+        if let Some(&lo) = gain_box.lo().iter().find(|&&lo| lo < 0.0) {
+            return bad("gain box lower bound", lo, ">= 0 (the PID gains are non-negative)");
+        }
+        let space = BoxSpace::new(gain_box.lo().to_vec(), gain_box.hi().to_vec())?;
+        let mut traj = Trajectory::with_capacity(lp.horizon());
+        let ise0 = lp.simulate(PidGains::parallel(0.0, 0.0, 0.0)?, &mut traj)?;
+        let scale = match config.reward_scale {
+            RewardScale::ZeroControl if ise0 > 0.0 && ise0.is_finite() => 1.0 / ise0,
+            RewardScale::ZeroControl => {
+                return bad("reward_scale (zero-control ISE)", ise0, "a positive, finite ISE without control");
+            }
+            RewardScale::Fixed(s) if s.is_finite() && s > 0.0 => s,
+            RewardScale::Fixed(s) => return bad("reward_scale", s, "finite and > 0"),
+        };
+        let y_scale = traj.y_sp.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
+        let a = lp.actuator();
+        let u_scale = a.min().abs().max(a.max().abs());
+        let samples = lp.horizon().div_ceil(config.stride);
+        let mut env = Self {
+            lp,
+            gain_box,
+            space,
+            config,
+            traj,
+            scale,
+            y_scale,
+            u_scale,
+            samples,
+            reset_obs: Vec::new(),
+            runs: 0,
+        };
+        env.reset_obs = env.observation();
+        Ok(env)
+    }
+
+    /// The loop being tuned.
+    pub fn closed_loop(&self) -> &ClosedLoop {
+        &self.lp
+    }
+    /// The gain box.
+    pub fn gain_box(&self) -> &GainBox {
+        &self.gain_box
+    }
+    /// The settings.
+    pub fn config(&self) -> &PidEnvConfig {
+        &self.config
+    }
+    /// `1/ISE₀` or the fixed scale: reward = −ISE × this.
+    pub fn reward_scale(&self) -> f64 {
+        self.scale
+    }
+    /// The trajectory of the last run.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.traj
+    }
+
+    /// Runs the loop with `gains` (τI floored) without touching the episode; the ISE and gains used.
+    pub fn evaluate(&mut self, gains: [f64; 3]) -> Result<PidInfo> {
+        let used = [gains[0], gains[1].max(self.config.ti_min), gains[2]];
+        let pid = floored_gains(gains, self.config.ti_min).ok_or(Emtd3Error::InvalidConfig {
+            what: "gains",
+            value: gains.iter().copied().find(|g| !(g.is_finite() && *g >= 0.0)).unwrap_or(f64::NAN),
+            expected: "finite and >= 0",
+        })?;
+        Ok(match self.lp.simulate(pid, &mut self.traj) {
+            Ok(ise) => PidInfo { ise, gains: used, diverged: false },
+            Err(pid_plant::PlantError::Diverged { .. }) => PidInfo { ise: f64::INFINITY, gains: used, diverged: true },
+            Err(e) => return Err(e.into()),
+        })
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        let mut obs = Vec::with_capacity(3 * self.samples);
+        let clip = self.config.obs_clip;
+        let pick = |v: &[f64], scale: f64, out: &mut Vec<f64>| {
+            for k in 0..self.samples {
+                // A diverged run is shorter: hold its last value.
+                let x = v.get(k * self.config.stride).or(v.last()).copied().unwrap_or(0.0) / scale;
+                out.push(if x.is_nan() { clip } else { x.clamp(-clip, clip) });
+            }
+        };
+        pick(&self.traj.y, self.y_scale, &mut obs);
+        pick(&self.traj.u, self.u_scale, &mut obs);
+        pick(&self.traj.y_sp, self.y_scale, &mut obs);
+        obs
+    }
+}
+
+impl Env for PidTuningEnv {
+    type Info = PidInfo;
+
+    fn observation_dim(&self) -> usize {
+        3 * self.samples
+    }
+
+    fn action_space(&self) -> &BoxSpace {
+        &self.space
+    }
+
+    fn reset(&mut self, _seed: u64) -> rl_core::Result<Vec<f64>> {
+        self.runs = 0;
+        Ok(self.reset_obs.clone())
+    }
+
+    fn step(&mut self, action: &[f64]) -> rl_core::Result<Step<PidInfo>> {
+        if action.len() != 3 {
+            return Err(RlError::Length { context: "PidTuningEnv::step action", expected: 3, got: action.len() });
+        }
+        if let Some(index) = action.iter().position(|v| !v.is_finite()) {
+            return Err(RlError::NonFinite { context: "PidTuningEnv::step action", index, value: action[index] });
+        }
+        let mut gains = [action[0], action[1], action[2]];
+        // Actions outside the box are an agent's business; the plant sees the box's gains.
+        gains = self.gain_box.clamp(gains);
+        let info = self.evaluate(gains).map_err(RlError::from)?;
+        let reward = if info.diverged {
+            -self.config.divergence_penalty
+        } else {
+            (-info.ise * self.scale).max(-self.config.divergence_penalty)
+        };
+        self.runs += 1;
+        Ok(Step {
+            observation: self.observation(),
+            reward,
+            terminated: false,
+            truncated: self.runs >= self.config.runs_per_episode,
+            info,
+        })
+    }
+}
