@@ -8,7 +8,7 @@ use rand_distr::StandardNormal;
 use rl_core::{ActMode, Agent, Batch, Checkpoint, ReplayBuffer, RlError, Transition, UpdateStats};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Algorithm, Emtd3Config, HandOff, Temperature};
+use crate::config::{Algorithm, DeterministicPolicy, Emtd3Config, HandOff, Temperature};
 use crate::error::{Emtd3Error, Result};
 use crate::policy::{squashed_backward, squashed_sample};
 
@@ -130,7 +130,7 @@ impl Emtd3 {
         let q2 = critic.build(rng.next_u64())?;
         let pi = MlpConfig::new(&sizes(obs_dim, &cfg.hidden, 2 * act_dim)).build(rng.next_u64())?;
         let mu =
-            MlpConfig::new(&sizes(obs_dim, &cfg.hidden, act_dim)).output(Activation::Tanh).build(rng.next_u64())?;
+            MlpConfig::new(&sizes(obs_dim, &cfg.hidden, act_dim)).output(Activation::Identity).build(rng.next_u64())?;
         let critic_adam = AdamConfig::new(cfg.critic_lr);
         let actor_adam = AdamConfig::new(cfg.actor_lr);
         let (log_beta, beta_opt) = match cfg.temperature {
@@ -223,7 +223,16 @@ impl Emtd3 {
                     action[i] = out[i].tanh();
                 }
             }
-            Phase::Deterministic => action.copy_from_slice(self.mu.forward_row(observation, &mut self.s.ws_row)?),
+            Phase::Deterministic => {
+                let net = match self.cfg.deterministic_policy {
+                    DeterministicPolicy::Online => &self.mu,
+                    DeterministicPolicy::Averaged => &self.mu_target,
+                };
+                let z = net.forward_row(observation, &mut self.s.ws_row)?;
+                for i in 0..d {
+                    action[i] = z[i].tanh();
+                }
+            }
         }
         Ok(())
     }
@@ -266,8 +275,10 @@ impl Emtd3 {
             // Line 7: a = clip(μ_φ2(s) + ε, a_low, a_high), ε ~ N(0, σ_t²) with σ_t decaying
             Phase::Deterministic => {
                 let sigma = self.exploration_noise(self.observed);
-                let out = self.mu.forward_row(observation, &mut self.s.ws_row)?;
-                action.copy_from_slice(out);
+                let z = self.mu.forward_row(observation, &mut self.s.ws_row)?;
+                for (a, z) in action.iter_mut().zip(z) {
+                    *a = z.tanh();
+                }
                 for a in action.iter_mut() {
                     let e: f64 = self.rng.sample(StandardNormal);
                     *a = (*a + sigma * e).clamp(-1.0, 1.0);
@@ -325,7 +336,7 @@ impl Emtd3 {
                 for r in 0..b {
                     for i in 0..ad {
                         let e: f64 = self.rng.sample(StandardNormal);
-                        s.actions[r * ad + i] = (out[(r, i)] + (sigma * e).clamp(-c, c)).clamp(-1.0, 1.0);
+                        s.actions[r * ad + i] = (out[(r, i)].tanh() + (sigma * e).clamp(-c, c)).clamp(-1.0, 1.0);
                     }
                     s.logp[r] = 0.0;
                 }
@@ -362,6 +373,11 @@ impl Emtd3 {
         }
         let (critic_loss, q_mean) = ((loss1 + loss2) / 2.0, (mean1 + mean2) / 2.0);
 
+        if let Some(sch) = self.cfg.actor_lr_schedule {
+            let lr = sch.value(timestep).max(0.0);
+            self.pi_opt.set_lr(lr)?;
+            self.mu_opt.set_lr(lr)?;
+        }
         let mut actor_loss = None;
         match phase {
             Phase::Stochastic => {
@@ -522,26 +538,38 @@ impl Emtd3 {
         Ok(loss)
     }
 
-    /// `J(μ_φ2) = −1/|B| Σ Q_θ1(s, μ_φ2(s))` on the batch; writes `∂J/∂φ2` into the scratch.
+    /// `J(μ_φ2) = −1/|B| Σ Q_θ1(s, μ_φ2(s)) + λ/|B| Σ_i max(|z_i(s)| − z₀, 0)²` (`μ_φ2 = tanh z`;
+    /// `λ` = `pre_activation_penalty`, 0 in the paper's presets; `z₀` =
+    /// `pre_activation_threshold`) on the batch; writes `∂J/∂φ2` into the scratch.
     fn deterministic_actor_grad(&mut self) -> Result<f64> {
         let (od, ad, b) = (self.obs_dim, self.act_dim, self.cfg.batch_size);
         let s = &mut self.s;
         let obs = MatRef::from_row_major_slice(&s.batch.observations, b, od);
-        let a = self.mu.forward(obs, &mut s.ws_mu)?;
+        // μ_φ2(s) = tanh z(s): the squash is applied here so that the pre-activation penalty
+        // λ/|B| Σ ‖z‖² has an exact gradient even where tanh saturates.
+        let z = self.mu.forward(obs, &mut s.ws_mu)?;
+        s.pi_out.clear();
         for r in 0..b {
             for i in 0..ad {
-                s.actions[r * ad + i] = a[(r, i)];
+                s.pi_out.push(z[(r, i)]);
+                s.actions[r * ad + i] = z[(r, i)].tanh();
             }
         }
         stack(&s.batch.observations, &s.actions, od, ad, &mut s.sa);
         let sa = MatRef::from_row_major_slice(&s.sa, b, od + ad);
         let q = self.q1.forward(sa, &mut s.ws_q1)?;
-        let loss = -(0..b).map(|r| q[(r, 0)]).sum::<f64>() / b as f64;
+        let (lambda, z0) = (self.cfg.pre_activation_penalty, self.cfg.pre_activation_threshold);
+        // The hinge h(z) = max(|z| − z₀, 0) sign z: zero inside |z| ≤ z₀, so no bias there.
+        let hinge = |z: f64| (z.abs() - z0).max(0.0).copysign(z);
+        let penalty = lambda * s.pi_out.iter().map(|&z| hinge(z) * hinge(z)).sum::<f64>() / b as f64;
+        let loss = -(0..b).map(|r| q[(r, 0)]).sum::<f64>() / b as f64 + penalty;
         s.d_q1.fill(-1.0 / b as f64);
         let dq = self.q1.backward(&mut s.ws_q1, MatRef::from_row_major_slice(&s.d_q1, b, 1), None)?;
         for r in 0..b {
             for i in 0..ad {
-                s.d_a[r * ad + i] = dq[(r, od + i)];
+                // ∂J/∂z = (1 − a²) ∂J/∂a + 2λ h(z)/|B|
+                let (k, a) = (r * ad + i, s.actions[r * ad + i]);
+                s.d_a[k] = (1.0 - a * a) * dq[(r, od + i)] + 2.0 * lambda * hinge(s.pi_out[k]) / b as f64;
             }
         }
         let g = s.g_mu.get_or_insert_with(|| self.mu.zero_grad());

@@ -58,6 +58,16 @@ pub enum HandOff {
     TrainDuringWarmup,
 }
 
+/// Which network answers for the deterministic policy after the warm-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DeterministicPolicy {
+    /// The online actor `μ_φ2` (TD3).
+    Online,
+    /// Its Polyak average `μ_φ2'` (the target actor): iterate averaging, which removes the
+    /// last steps' jitter from the answer; exploration still follows `μ_φ2`.
+    Averaged,
+}
+
 /// EMTD3's hyperparameters, named as in Stable-Baselines3.
 ///
 /// | ours | paper (Table II) | Case I | Case II | notes |
@@ -119,6 +129,18 @@ pub struct Emtd3Config {
     pub log_std_bounds: (f64, f64),
     /// What `μ_φ2` knows at the hand-off.
     pub handoff: HandOff,
+    /// `λ` of the deterministic actor's pre-activation penalty `λ/|B| Σ ‖z‖²`, `μ_φ2 = tanh z`
+    /// (rlkit's `policy_pre_activation_weight`). 0 in the paper; it keeps a saturated actor
+    /// from sticking at a box edge where `tanh' ≈ 0` hides the critic's gradient.
+    pub pre_activation_penalty: f64,
+    /// `z₀` of the penalty `λ Σ max(|z| − z₀, 0)²`: 0 is a plain L2 on `z`; a positive value
+    /// leaves `|z| ≤ z₀` (actions with `|a| ≤ tanh z₀`) unpenalised.
+    pub pre_activation_threshold: f64,
+    /// A schedule of both actors' learning rate over time-steps (`None`: constant `actor_lr`),
+    /// e.g. a linear decay so that the deterministic actor settles instead of jittering.
+    pub actor_lr_schedule: Option<Schedule>,
+    /// Which network answers [`rl_core::ActMode::Deterministic`] after the warm-up.
+    pub deterministic_policy: DeterministicPolicy,
 }
 
 impl Emtd3Config {
@@ -141,6 +163,10 @@ impl Emtd3Config {
             hidden: vec![64, 64],
             log_std_bounds: (-20.0, 2.0),
             handoff: HandOff::Fresh,
+            pre_activation_penalty: 0.0,
+            pre_activation_threshold: 0.0,
+            actor_lr_schedule: None,
+            deterministic_policy: DeterministicPolicy::Online,
         }
     }
 
@@ -153,6 +179,22 @@ impl Emtd3Config {
             exploration_noise: Schedule::Exponential { start: 0.08f64.sqrt(), decay: 0.0045, floor: 0.0 },
             ..Self::case_i()
         }
+    }
+
+    /// This workspace's tuned settings for the paper's loop (both cases): Table II's values did
+    /// not reach the reproduction targets (their deterministic actor saturates at a box corner;
+    /// `docs/REPRODUCTION.md` has the numbers). Changes from [`Emtd3Config::case_i`]:
+    ///
+    /// | setting | Table II | tuned | why |
+    /// |---|---|---|---|
+    /// | `actor_lr` | 0.02 | 0.01 | with the penalty below, fast but not saturating |
+    /// | `critic_lr` | 0.0005 | 0.01 | the critic must resolve 1 % differences of ISE within the run |
+    /// | `gamma` | 0.99 | 0 | one interaction's reward does not depend on the state it leaves: bootstrapping only adds noise |
+    /// | `pre_activation_penalty`, `threshold` | — | 3, 1 | keeps `μ_φ2` off the box edges, unbiased for `|a| ≤ tanh 1` |
+    ///
+    /// Use it with [`crate::PidEnvConfig::tuned`] (log-ISE reward, one run per episode).
+    pub fn tuned() -> Self {
+        Self { actor_lr: 0.01, critic_lr: 0.01, gamma: 0.0, pre_activation_penalty: 3.0, pre_activation_threshold: 1.0, ..Self::case_i() }
     }
 
     /// The same hyperparameters running another algorithm.
@@ -228,6 +270,15 @@ impl Emtd3Config {
         }
         if let Some(&w) = self.hidden.iter().find(|&&w| w == 0) {
             return bad("hidden width", w as f64, ">= 1");
+        }
+        if !(self.pre_activation_penalty.is_finite() && self.pre_activation_penalty >= 0.0) {
+            return bad("pre_activation_penalty", self.pre_activation_penalty, "finite and >= 0");
+        }
+        if !(self.pre_activation_threshold.is_finite() && self.pre_activation_threshold >= 0.0) {
+            return bad("pre_activation_threshold", self.pre_activation_threshold, "finite and >= 0");
+        }
+        if let Some(sch) = self.actor_lr_schedule {
+            sch.validate()?;
         }
         let (lo, hi) = self.log_std_bounds;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {

@@ -17,6 +17,17 @@ pub enum RewardScale {
     Fixed(f64),
 }
 
+/// How the scaled ISE `x = ISE · scale` becomes a reward.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RewardShape {
+    /// `r = −x`: the paper's eq. (15), scaled.
+    Linear,
+    /// `r = −ln x`: the same argmin; a 1 % change of ISE is a change of 0.01 in reward
+    /// wherever it happens, so near-optimal gains stay distinguishable to a critic that also
+    /// has to fit gains a hundred times worse.
+    Log,
+}
+
 /// Settings of [`PidTuningEnv`] (DESIGN §3).
 ///
 /// ```
@@ -35,10 +46,22 @@ pub struct PidEnvConfig {
     pub ti_min: f64,
     /// ISE → reward scale.
     pub reward_scale: RewardScale,
-    /// Reward of a run that diverges (or is worse than this), in reward units: `r ≥ −penalty`.
-    pub divergence_penalty: f64,
+    /// Scaled ISE → reward.
+    pub reward_shape: RewardShape,
+    /// The scaled ISE is capped here before shaping; a diverged run counts as the cap, so every
+    /// reward is finite (with [`RewardScale::ZeroControl`]: 10 × the do-nothing ISE).
+    pub max_scaled_ise: f64,
     /// Observations are clipped to `±obs_clip` after scaling.
     pub obs_clip: f64,
+}
+
+impl PidEnvConfig {
+    /// The environment of [`crate::Emtd3Config::tuned`]: the log-ISE reward
+    /// ([`RewardShape::Log`]) and one run per episode, so that every state the actor learns in
+    /// is the state its final answer is read from.
+    pub fn tuned() -> Self {
+        Self { reward_shape: RewardShape::Log, runs_per_episode: 1, ..Self::default() }
+    }
 }
 
 impl Default for PidEnvConfig {
@@ -48,7 +71,8 @@ impl Default for PidEnvConfig {
             runs_per_episode: 10,
             ti_min: pid_plant::DEFAULT_TI_MIN,
             reward_scale: RewardScale::ZeroControl,
-            divergence_penalty: 10.0,
+            reward_shape: RewardShape::Linear,
+            max_scaled_ise: 10.0,
             obs_clip: 10.0,
         }
     }
@@ -71,7 +95,8 @@ pub struct PidInfo {
 /// * state: every `stride`-th sample of `y`, `u` and `y_sp` from the last run, `y` and `y_sp`
 ///   divided by `max(|y_sp|)`, `u` by `max(|u_min|, |u_max|)`, clipped to `±obs_clip`; after a
 ///   reset, the state of the loop with no control (`u ≡ 0`);
-/// * reward `r = −ISE · scale` ([`RewardScale`]), floored at `−divergence_penalty`; the
+/// * reward `r = −x` or `−ln x` ([`RewardShape`]) of the scaled ISE `x = ISE · scale`
+///   ([`RewardScale`]) capped at `max_scaled_ise` (a diverged run counts as the cap); the
 ///   unscaled ISE is in [`PidInfo`];
 /// * an episode is `runs_per_episode` runs and ends in truncation, never termination.
 ///
@@ -115,8 +140,8 @@ impl PidTuningEnv {
         if !(config.ti_min.is_finite() && config.ti_min > 0.0) {
             return bad("ti_min", config.ti_min, "finite and > 0");
         }
-        if !(config.divergence_penalty.is_finite() && config.divergence_penalty > 0.0) {
-            return bad("divergence_penalty", config.divergence_penalty, "finite and > 0");
+        if !(config.max_scaled_ise.is_finite() && config.max_scaled_ise > 0.0) {
+            return bad("max_scaled_ise", config.max_scaled_ise, "finite and > 0");
         }
         if !(config.obs_clip.is_finite() && config.obs_clip > 0.0) {
             return bad("obs_clip", config.obs_clip, "finite and > 0");
@@ -192,6 +217,16 @@ impl PidTuningEnv {
         })
     }
 
+    /// The reward of a run with this (unscaled) ISE; `+∞` (diverged) counts as the cap.
+    pub fn reward(&self, ise: f64) -> f64 {
+        // Positive floor: the log of a perfect (ISE = 0) run stays finite.
+        let x = (ise * self.scale).clamp(1e-12, self.config.max_scaled_ise);
+        match self.config.reward_shape {
+            RewardShape::Linear => -x,
+            RewardShape::Log => -x.ln(),
+        }
+    }
+
     fn observation(&self) -> Vec<f64> {
         let mut obs = Vec::with_capacity(3 * self.samples);
         let clip = self.config.obs_clip;
@@ -236,11 +271,7 @@ impl Env for PidTuningEnv {
         // Actions outside the box are an agent's business; the plant sees the box's gains.
         gains = self.gain_box.clamp(gains);
         let info = self.evaluate(gains).map_err(RlError::from)?;
-        let reward = if info.diverged {
-            -self.config.divergence_penalty
-        } else {
-            (-info.ise * self.scale).max(-self.config.divergence_penalty)
-        };
+        let reward = self.reward(info.ise);
         self.runs += 1;
         Ok(Step {
             observation: self.observation(),

@@ -52,7 +52,7 @@ pub mod policy;
 mod tune;
 
 pub use agent::{Emtd3, Emtd3State, Phase};
-pub use config::{Algorithm, Emtd3Config, HandOff, Temperature};
-pub use env::{PidEnvConfig, PidInfo, PidTuningEnv, RewardScale};
+pub use config::{Algorithm, DeterministicPolicy, Emtd3Config, HandOff, Temperature};
+pub use env::{PidEnvConfig, PidInfo, PidTuningEnv, RewardScale, RewardShape};
 pub use error::{Emtd3Error, Result};
 pub use tune::{TuneConfig, TuneResult, tune, tune_with_progress};

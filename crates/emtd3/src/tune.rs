@@ -36,6 +36,11 @@ impl TuneConfig {
     pub fn case_ii() -> Self {
         Self { agent: Emtd3Config::case_ii(), ..Self::case_i() }
     }
+    /// The tuned settings ([`Emtd3Config::tuned`], [`PidEnvConfig::tuned`]), 1000 interactions.
+    pub fn tuned() -> Self {
+        Self { agent: Emtd3Config::tuned(), env: PidEnvConfig::tuned(), interactions: 1000, eval_every: 10 }
+    }
+
     /// The same settings with another algorithm.
     pub fn with_algorithm(mut self, algorithm: Algorithm) -> Self {
         self.agent.algorithm = algorithm;
