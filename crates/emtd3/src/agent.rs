@@ -387,12 +387,12 @@ impl Emtd3 {
                 // Lines 23–24: θ_i' ← (1 − τ) θ_i' + τ θ_i at every step of the warm-up.
                 self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
                 self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
-                if self.cfg.handoff == HandOff::TrainDuringWarmup && timestep % self.cfg.policy_delay == 0 {
+                if self.cfg.handoff == HandOff::TrainDuringWarmup && timestep.is_multiple_of(self.cfg.policy_delay) {
                     self.deterministic_actor_step(update)?;
                     self.mu_target.polyak_from(&self.mu, self.cfg.tau)?;
                 }
             }
-            Phase::Deterministic if timestep % self.cfg.policy_delay == 0 => {
+            Phase::Deterministic if timestep.is_multiple_of(self.cfg.policy_delay) => {
                 // Lines 26–27: every d-th time-step, μ_φ2 by one gradient step on −1/|B| Σ Q_θ1(s, μ_φ2(s)).
                 actor_loss = Some(self.deterministic_actor_step(update)?);
                 // Lines 28–30: θ_i' ← (1 − τ) θ_i' + τ θ_i and φ2' ← (1 − τ) φ2' + τ φ2.
@@ -782,6 +782,8 @@ mod tests {
     #[test]
     fn deterministic_actor_loss_gradient_matches_finite_differences() {
         let mut agent = setup(Algorithm::Td3);
+        // With the pre-activation hinge active on some entries.
+        (agent.cfg.pre_activation_penalty, agent.cfg.pre_activation_threshold) = (0.7, 0.05);
         agent.deterministic_actor_grad().unwrap();
         let g = agent.s.g_mu.clone().unwrap();
         check(

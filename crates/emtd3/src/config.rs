@@ -194,7 +194,14 @@ impl Emtd3Config {
     ///
     /// Use it with [`crate::PidEnvConfig::tuned`] (log-ISE reward, one run per episode).
     pub fn tuned() -> Self {
-        Self { actor_lr: 0.01, critic_lr: 0.01, gamma: 0.0, pre_activation_penalty: 3.0, pre_activation_threshold: 1.0, ..Self::case_i() }
+        Self {
+            actor_lr: 0.01,
+            critic_lr: 0.01,
+            gamma: 0.0,
+            pre_activation_penalty: 3.0,
+            pre_activation_threshold: 1.0,
+            ..Self::case_i()
+        }
     }
 
     /// The same hyperparameters running another algorithm.

@@ -1,0 +1,229 @@
+//! EMTD3, TD3 and SAC: learning, determinism, phases, delayed updates, checkpoints, errors.
+
+use emtd3::*;
+use rl_core::{
+    ActMode, Agent, AgentExt, Checkpoint, Env, QuadraticBandit, ReplayBuffer, Schedule, TrainConfig, Transition,
+    UniformReplay, train,
+};
+
+fn bandit() -> QuadraticBandit {
+    QuadraticBandit::new(vec![0.0; 3], vec![1.0; 3], vec![0.2, 0.7, 0.45], 1).unwrap()
+}
+
+fn small(algorithm: Algorithm) -> Emtd3Config {
+    let cfg = Emtd3Config { hidden: vec![32, 32], warmup_steps: 40, ..Emtd3Config::tuned().with_algorithm(algorithm) };
+    match algorithm {
+        // Table II's β schedule is still 0.4 at t = 400, heavier than the bandit's rewards in
+        // [−3, 0]: plain SAC learns its temperature instead.
+        Algorithm::Sac => {
+            Emtd3Config { temperature: Temperature::Auto { initial: 0.1, target_entropy: None, lr: 0.01 }, ..cfg }
+        }
+        _ => cfg,
+    }
+}
+
+/// Trains on the bandit and returns the deterministic action's distance to the optimum.
+fn learn(algorithm: Algorithm, seed: u64) -> f64 {
+    let mut env = bandit();
+    let mut agent = Emtd3::new(small(algorithm), 3, 3, seed).unwrap();
+    let mut buf = UniformReplay::new(10_000, 3, 3).unwrap();
+    let cfg = TrainConfig { interactions: 400, eval_every: 0, seed, ..Default::default() };
+    train(&mut env, None, &mut agent, &mut buf, &cfg, |_| {}).unwrap();
+    let a = agent.act_in(env.action_space(), &[0.0; 3], ActMode::Deterministic).unwrap();
+    a.iter().zip(env.optimum()).map(|(x, o)| (x - o).powi(2)).sum::<f64>().sqrt()
+}
+
+#[test]
+fn every_algorithm_learns_the_quadratic_bandit() {
+    for alg in [Algorithm::Emtd3, Algorithm::Td3, Algorithm::Sac] {
+        let d = learn(alg, 1);
+        assert!(d < 0.05, "{}: distance {d}", alg.name());
+    }
+}
+
+#[test]
+fn same_seed_same_run_bit_for_bit() {
+    let cfg = TuneConfig { interactions: 120, ..TuneConfig::tuned() };
+    let lp = pid_plant::paper::closed_loop().unwrap();
+    let run = |seed| tune(&lp, &pid_plant::paper::case_i_box(), &cfg, seed).unwrap();
+    let (a, b) = (run(5), run(5));
+    assert_eq!(a, b);
+    assert!(a.gains.iter().zip(b.gains).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert_ne!(a.explored, run(6).explored);
+}
+
+fn push(buf: &mut UniformReplay, env: &mut QuadraticBandit, agent: &mut Emtd3, obs: &mut Vec<f64>) {
+    let mut u = [0.0; 3];
+    agent.act(obs, ActMode::Explore, &mut u).unwrap();
+    let mut a = [0.0; 3];
+    env.action_space().from_unit(&u, &mut a).unwrap();
+    let step = env.step(&a).unwrap();
+    let t = Transition {
+        observation: obs,
+        action: &u,
+        reward: step.reward,
+        next_observation: &step.observation,
+        terminated: false,
+    };
+    buf.push(t).unwrap();
+    agent.observe(&t).unwrap();
+    *obs = step.observation;
+}
+
+#[test]
+fn the_phase_switches_exactly_at_the_warm_up_boundary() {
+    let cfg = Emtd3Config { warmup_steps: 5, policy_delay: 2, ..small(Algorithm::Emtd3) };
+    let mut agent = Emtd3::new(cfg, 3, 3, 0).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for t in 0..12u64 {
+        assert_eq!(agent.phase(), if t < 5 { Phase::Stochastic } else { Phase::Deterministic }, "acting at t = {t}");
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        let stats = agent.update(&buf).unwrap();
+        // The update after interaction t belongs to the same time-step.
+        assert_eq!(stats.temperature.is_some(), t < 5, "update after t = {t}");
+    }
+    assert_eq!(agent.stochastic_actor_updates(), 5);
+    // Deterministic-actor steps at t = 6, 8, 10 (t ≥ 5 and t % 2 == 0).
+    assert_eq!(agent.deterministic_actor_updates(), 3);
+}
+
+#[test]
+fn td3_updates_its_actor_every_d_steps() {
+    for d in [1u64, 2, 3, 5] {
+        let cfg = Emtd3Config { policy_delay: d, ..small(Algorithm::Td3) };
+        let mut agent = Emtd3::new(cfg, 3, 3, 1).unwrap();
+        let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+        for t in 0..30u64 {
+            push(&mut buf, &mut env, &mut agent, &mut obs);
+            let before = agent.deterministic_actor_updates();
+            let stats = agent.update(&buf).unwrap();
+            assert_eq!(agent.deterministic_actor_updates() - before, u64::from(t % d == 0), "d = {d}, t = {t}");
+            assert_eq!(stats.actor_loss.is_some(), t % d == 0);
+        }
+        assert_eq!(agent.deterministic_actor_updates(), 30u64.div_ceil(d));
+        assert_eq!(agent.stochastic_actor_updates(), 0);
+    }
+}
+
+#[test]
+fn sac_never_leaves_the_entropy_phase_and_auto_temperature_moves() {
+    let cfg = Emtd3Config {
+        temperature: Temperature::Auto { initial: 1.0, target_entropy: None, lr: 0.01 },
+        ..small(Algorithm::Sac)
+    };
+    let mut agent = Emtd3::new(cfg, 3, 3, 2).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for _ in 0..50 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    assert_eq!(agent.phase(), Phase::Stochastic);
+    assert_eq!(agent.deterministic_actor_updates(), 0);
+    assert_ne!(agent.temperature(0), 1.0);
+}
+
+#[test]
+fn a_checkpoint_resumes_bit_identically() {
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(1000, 3, 3).unwrap(), vec![0.0; 3]);
+    let mut agent = Emtd3::new(Emtd3Config { warmup_steps: 30, ..small(Algorithm::Emtd3) }, 3, 3, 4).unwrap();
+    for _ in 0..25 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    // Through JSON, as a file on disk would be.
+    let text = serde_json::to_string(&agent.checkpoint()).unwrap();
+    let mut resumed = Emtd3::new(Emtd3Config::case_ii(), 3, 3, 99).unwrap();
+    resumed.restore(serde_json::from_str(&text).unwrap()).unwrap();
+    let (mut env2, mut buf2, mut obs2) = (env.clone(), buf.clone(), obs.clone());
+    for _ in 0..20 {
+        // Across the hand-off at 30.
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        push(&mut buf2, &mut env2, &mut resumed, &mut obs2);
+        let (s1, s2) = (agent.update(&buf).unwrap(), resumed.update(&buf2).unwrap());
+        assert_eq!(s1, s2);
+    }
+    assert_eq!(
+        serde_json::to_string(&agent.checkpoint()).unwrap(),
+        serde_json::to_string(&resumed.checkpoint()).unwrap()
+    );
+    assert_eq!(obs, obs2);
+}
+
+#[test]
+fn a_mismatched_checkpoint_is_an_error() {
+    let agent = Emtd3::new(small(Algorithm::Emtd3), 3, 3, 0).unwrap();
+    let mut state = agent.checkpoint();
+    state.networks.pop();
+    let mut other = Emtd3::new(small(Algorithm::Emtd3), 3, 3, 0).unwrap();
+    assert!(other.restore(state).is_err());
+    let mut state = agent.checkpoint();
+    state.networks[0] = nn_lite::MlpConfig::new(&[6, 5, 1]).build(0).unwrap().state();
+    assert!(other.restore(state).is_err());
+}
+
+#[test]
+fn divergence_stops_training_with_an_error_that_says_where() {
+    let cfg = Emtd3Config { critic_lr: 1e300, ..small(Algorithm::Td3) };
+    let mut agent = Emtd3::new(cfg, 3, 3, 0).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    let mut err = None;
+    for _ in 0..20 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        if let Err(e) = agent.update(&buf) {
+            err = Some(e.to_string());
+            break;
+        }
+    }
+    let msg = err.expect("a critic learning rate of 1e300 must diverge");
+    assert!(msg.contains("diverged at update") && (msg.contains("critic") || msg.contains("actor")), "{msg}");
+}
+
+#[test]
+fn bad_configurations_are_errors() {
+    let c = Emtd3Config::case_i;
+    assert!(matches!(
+        Emtd3Config { batch_size: 0, ..c() }.validate(),
+        Err(Emtd3Error::InvalidConfig { what: "batch_size", .. })
+    ));
+    assert!(matches!(Emtd3Config { tau: 0.0, ..c() }.validate(), Err(Emtd3Error::InvalidConfig { what: "tau", .. })));
+    assert!(matches!(Emtd3Config { tau: 1.5, ..c() }.validate(), Err(Emtd3Error::InvalidConfig { what: "tau", .. })));
+    assert!(matches!(
+        Emtd3Config { gamma: 1.01, ..c() }.validate(),
+        Err(Emtd3Error::InvalidConfig { what: "gamma", .. })
+    ));
+    assert!(matches!(
+        Emtd3Config { policy_delay: 0, ..c() }.validate(),
+        Err(Emtd3Error::InvalidConfig { what: "policy_delay", .. })
+    ));
+    assert!(matches!(
+        Emtd3Config { actor_lr: f64::NAN, ..c() }.validate(),
+        Err(Emtd3Error::InvalidConfig { what: "actor_lr", .. })
+    ));
+    assert!(matches!(Emtd3Config { hidden: vec![64, 0], ..c() }.validate(), Err(Emtd3Error::InvalidConfig { .. })));
+    assert!(
+        Emtd3Config { exploration_noise: Schedule::Exponential { start: 0.2, decay: 2.0, floor: 0.0 }, ..c() }
+            .validate()
+            .is_err()
+    );
+    assert!(matches!(c().validate_for(70), Err(Emtd3Error::InvalidConfig { what: "warmup_steps", .. })));
+    assert!(c().validate_for(71).is_ok());
+    assert!(c().with_algorithm(Algorithm::Td3).validate_for(10).is_ok());
+    let lp = pid_plant::paper::closed_loop().unwrap();
+    let short = TuneConfig { interactions: 50, ..TuneConfig::case_i() };
+    assert!(matches!(
+        tune(&lp, &pid_plant::paper::case_i_box(), &short, 0),
+        Err(Emtd3Error::InvalidConfig { what: "warmup_steps", .. })
+    ));
+    assert!(Emtd3::new(c(), 0, 3, 0).is_err());
+}
+
+#[test]
+fn acting_checks_its_inputs() {
+    let mut agent = Emtd3::new(small(Algorithm::Emtd3), 3, 3, 0).unwrap();
+    let mut a = [0.0; 3];
+    assert!(agent.act(&[0.0; 2], ActMode::Explore, &mut a).is_err());
+    assert!(agent.act(&[0.0, f64::NAN, 0.0], ActMode::Deterministic, &mut a).is_err());
+    let empty = UniformReplay::new(10, 3, 3).unwrap();
+    assert!(empty.is_empty());
+    assert!(agent.update(&empty).is_err());
+}
