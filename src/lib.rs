@@ -14,7 +14,9 @@
 #![forbid(unsafe_code)]
 
 pub mod plot;
+pub mod report;
 pub mod stats;
+pub mod study;
 
 use std::fmt;
 use std::path::Path;

@@ -150,9 +150,9 @@ where
                 } else {
                     chart.draw_series(LineSeries::new(pts, c.stroke_width(2))).map_err(|e| e.to_string())?
                 };
-                drawn
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+                if !s.label.is_empty() {
+                    drawn.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+                }
             }
             chart
                 .configure_series_labels()
