@@ -8,7 +8,8 @@
 //! deterministic policy and the final step responses, as SVG and PNG, plus the data as CSV.
 
 fn main() {
-    let result = emtd3_lab::study::StudyArgs::from_env(emtd3_lab::Case::I).and_then(|args| emtd3_lab::study::case_study(&args));
+    let result =
+        emtd3_lab::study::StudyArgs::from_env(emtd3_lab::Case::I).and_then(|args| emtd3_lab::study::case_study(&args));
     if let Err(e) = result {
         eprintln!("error: {e}");
         std::process::exit(2);

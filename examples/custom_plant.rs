@@ -11,26 +11,36 @@
 
 use emtd3::{TuneConfig, tune};
 use pid_plant::{
-    AntiWindup, ClosedLoop, DEFAULT_TI_MIN, DelayRounding, DiscretePlant, Discretisation, Disturbance, DisturbanceInput, GainBox, OptimumSearch, PidOptions,
-    Profile, Saturation, TransferFunction, Trajectory, find_optimum, floored_gains, tuning,
+    AntiWindup, ClosedLoop, DEFAULT_TI_MIN, DelayRounding, DiscretePlant, Discretisation, Disturbance,
+    DisturbanceInput, GainBox, OptimumSearch, PidOptions, Profile, Saturation, Trajectory, TransferFunction,
+    find_optimum, floored_gains, tuning,
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // (8s + 1)(3s + 1)(s + 1) = 24 s³ + 35 s² + 12 s + 1
     let plant = TransferFunction::new(&[2.0], &[24.0, 35.0, 12.0, 1.0])?.with_dead_time(4.0)?;
     let discrete = DiscretePlant::new(&plant, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
-    let options = PidOptions { derivative_filter: Some(0.5), anti_windup: AntiWindup::BackCalculation { tracking_time: 5.0 }, ..PidOptions::default() };
-    let lp = ClosedLoop::new(discrete, Saturation::new(0.0, 5.0)?, options, Profile::constant(1.0)?, 300)?
-        .with_disturbance(Disturbance { input: DisturbanceInput::PlantInput, profile: Profile::steps(0.0, &[(150, -0.5)])? });
+    let options = PidOptions {
+        derivative_filter: Some(0.5),
+        anti_windup: AntiWindup::BackCalculation { tracking_time: 5.0 },
+        ..PidOptions::default()
+    };
+    let lp =
+        ClosedLoop::new(discrete, Saturation::new(0.0, 5.0)?, options, Profile::constant(1.0)?, 300)?.with_disturbance(
+            Disturbance { input: DisturbanceInput::PlantInput, profile: Profile::steps(0.0, &[(150, -0.5)])? },
+        );
     let gain_box = GainBox::new([0.0; 3], [5.0, 30.0, 10.0])?;
 
     let result = tune(&lp, &gain_box, &TuneConfig::tuned(), 0)?;
     let opt = find_optimum(&lp, &gain_box, &OptimumSearch { step: [0.1, 0.5, 0.2], ..OptimumSearch::default() })?;
     let simc = tuning::tune(tuning::Rule::Simc { tau_c: None }, &plant)?;
-    let simc_ise = lp.ise_or_inf(floored_gains(simc, DEFAULT_TI_MIN).ok_or("bad SIMC gains")?, &mut Trajectory::default());
+    let simc_ise =
+        lp.ise_or_inf(floored_gains(simc, DEFAULT_TI_MIN).ok_or("bad SIMC gains")?, &mut Trajectory::default());
 
     println!("{:<10} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
-    for (name, g, ise) in [("EMTD3", result.gains, result.ise), ("optimum", opt.gains, opt.ise), ("SIMC", simc, simc_ise)] {
+    for (name, g, ise) in
+        [("EMTD3", result.gains, result.ise), ("optimum", opt.gains, opt.ise), ("SIMC", simc, simc_ise)]
+    {
         println!("{name:<10} {:>8.3} {:>8.3} {:>8.3} {:>10.3} {:>8.4}", g[0], g[1], g[2], ise, ise / opt.ise);
     }
     Ok(())

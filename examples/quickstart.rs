@@ -45,23 +45,43 @@ fn quickstart() -> Result<(), LabError> {
             Some((rule.name(), g, ise))
         })
         .collect();
-    let best_rule = rules.iter().min_by(|a, b| a.2.total_cmp(&b.2)).copied().ok_or_else(|| LabError::Cli("no rule applies".into()))?;
+    let best_rule = rules
+        .iter()
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .copied()
+        .ok_or_else(|| LabError::Cli("no rule applies".into()))?;
 
     println!("EMTD3 PID tuning of G(s) = 0.3 e^(-10s) / (25 s^2 + 10 s + 1), Case I, seed 0");
     println!();
     println!("{:<32} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
-    let row = |name: &str, g: [f64; 3], ise: f64| println!("{name:<32} {:>8.3} {:>8.3} {:>8.3} {:>10.2} {:>8.4}", g[0], g[1], g[2], ise, ise / opt.ise);
+    let row = |name: &str, g: [f64; 3], ise: f64| {
+        println!("{name:<32} {:>8.3} {:>8.3} {:>8.3} {:>10.2} {:>8.4}", g[0], g[1], g[2], ise, ise / opt.ise)
+    };
     row("EMTD3 (tuned preset)", tuned.gains, tuned.ise);
     row("optimum (grid 0.1 + Nelder-Mead)", opt.gains, opt.ise);
     row(&format!("best classical rule ({})", best_rule.0), best_rule.1, best_rule.2);
     row("EMTD3 (Table II as printed)", paper_preset.gains, paper_preset.ise);
     println!();
-    println!("EMTD3: 1000 closed-loop runs in {t_tune:.2} s; the optimum took {} runs in {t_opt:.2} s.", opt.evaluations);
+    println!(
+        "EMTD3: 1000 closed-loop runs in {t_tune:.2} s; the optimum took {} runs in {t_opt:.2} s.",
+        opt.evaluations
+    );
 
     let out = Path::new("target/quickstart");
-    step_responses(&out.join("step_response"), "Case I", &lp, &[("EMTD3".into(), tuned.gains, 0), ("optimum".into(), opt.gains, 6), (best_rule.0.into(), best_rule.1, 2)])?;
-    let curve = |r: &emtd3::TuneResult, label: &str, c| Series::line(label, r.learning_curve.iter().map(|&(i, ise)| (i as f64, ise / opt.ise)).collect(), c);
-    learning_curves(&out.join("learning_curve"), "Case I: EMTD3's deterministic policy", vec![curve(&tuned, "tuned preset", 0), curve(&paper_preset, "Table II preset", 1)])?;
+    step_responses(
+        &out.join("step_response"),
+        "Case I",
+        &lp,
+        &[("EMTD3".into(), tuned.gains, 0), ("optimum".into(), opt.gains, 6), (best_rule.0.into(), best_rule.1, 2)],
+    )?;
+    let curve = |r: &emtd3::TuneResult, label: &str, c| {
+        Series::line(label, r.learning_curve.iter().map(|&(i, ise)| (i as f64, ise / opt.ise)).collect(), c)
+    };
+    learning_curves(
+        &out.join("learning_curve"),
+        "Case I: EMTD3's deterministic policy",
+        vec![curve(&tuned, "tuned preset", 0), curve(&paper_preset, "Table II preset", 1)],
+    )?;
     println!("Figures: {}/step_response_{{y,u}}.{{svg,png}}, learning_curve.{{svg,png}}", out.display());
     Ok(())
 }

@@ -15,6 +15,7 @@
 
 pub mod plot;
 pub mod report;
+pub mod reproduce;
 pub mod stats;
 pub mod study;
 

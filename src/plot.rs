@@ -151,7 +151,9 @@ where
                     chart.draw_series(LineSeries::new(pts, c.stroke_width(2))).map_err(|e| e.to_string())?
                 };
                 if !s.label.is_empty() {
-                    drawn.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+                    drawn
+                        .label(s.label.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
                 }
             }
             chart

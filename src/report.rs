@@ -68,7 +68,13 @@ pub struct Explored<'a> {
 }
 
 /// The explored gains in the box, as the three 2-D projections, with the optimum marked.
-pub fn explored_panel(stem: &Path, title: &str, gain_box: &GainBox, methods: &[Explored<'_>], optimum: [f64; 3]) -> Result<(), LabError> {
+pub fn explored_panel(
+    stem: &Path,
+    title: &str,
+    gain_box: &GainBox,
+    methods: &[Explored<'_>],
+    optimum: [f64; 3],
+) -> Result<(), LabError> {
     let names = ["Kp", "τI (s)", "τD (s)"];
     let pairs = [(0, 1), (0, 2), (1, 2)];
     let (lo, hi) = (gain_box.lo(), gain_box.hi());
@@ -78,7 +84,10 @@ pub fn explored_panel(stem: &Path, title: &str, gain_box: &GainBox, methods: &[E
             let mut axes = Axes::new(&format!("{title}: {} vs {}", names[j], names[i]), names[i], names[j]);
             axes.x_range = Some((lo[i], hi[i]));
             axes.y_range = Some((lo[j], hi[j]));
-            let mut series: Vec<Series> = methods.iter().map(|m| Series::dots(m.label, m.gains.iter().map(|g| (g[i], g[j])).collect(), m.colour)).collect();
+            let mut series: Vec<Series> = methods
+                .iter()
+                .map(|m| Series::dots(m.label, m.gains.iter().map(|g| (g[i], g[j])).collect(), m.colour))
+                .collect();
             // The optimum: a small black cross (the paper's pentagram).
             let (x, y) = (optimum[i], optimum[j]);
             let (dx, dy) = ((hi[i] - lo[i]) * 0.02, (hi[j] - lo[j]) * 0.02);
@@ -91,21 +100,39 @@ pub fn explored_panel(stem: &Path, title: &str, gain_box: &GainBox, methods: &[E
 }
 
 /// Step responses (`y` and `u`) of named gains, written as `stem_y` and `stem_u`.
-pub fn step_responses(stem: &Path, title: &str, lp: &ClosedLoop, tunings: &[(String, [f64; 3], usize)]) -> Result<(), LabError> {
+pub fn step_responses(
+    stem: &Path,
+    title: &str,
+    lp: &ClosedLoop,
+    tunings: &[(String, [f64; 3], usize)],
+) -> Result<(), LabError> {
     let mut traj = Trajectory::with_capacity(lp.horizon());
     let (mut ys, mut us) = (Vec::new(), Vec::new());
     let dt = lp.dt();
     for (name, g, colour) in tunings {
-        let gains = floored_gains(*g, DEFAULT_TI_MIN).ok_or_else(|| LabError::Cli(format!("gains {g:?} are not valid")))?;
+        let gains =
+            floored_gains(*g, DEFAULT_TI_MIN).ok_or_else(|| LabError::Cli(format!("gains {g:?} are not valid")))?;
         let ise = lp.ise_or_inf(gains, &mut traj);
         let label = format!("{name}: Kp {:.2}, τI {:.2}, τD {:.2} (ISE {:.1})", g[0], g[1], g[2], ise);
-        ys.push(Series::line(label.clone(), traj.y.iter().enumerate().map(|(n, &y)| (n as f64 * dt, y)).collect(), *colour));
+        ys.push(Series::line(
+            label.clone(),
+            traj.y.iter().enumerate().map(|(n, &y)| (n as f64 * dt, y)).collect(),
+            *colour,
+        ));
         us.push(Series::line(label, traj.u.iter().enumerate().map(|(n, &u)| (n as f64 * dt, u)).collect(), *colour));
     }
     ys.push(Series::line("setpoint", traj.y_sp.iter().enumerate().map(|(n, &r)| (n as f64 * dt, r)).collect(), 6));
     let name = stem.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-    line_chart(&stem.with_file_name(format!("{name}_y")), &Axes::new(&format!("{title}: controlled variable"), "time (s)", "y"), &ys)?;
-    line_chart(&stem.with_file_name(format!("{name}_u")), &Axes::new(&format!("{title}: manipulated variable"), "time (s)", "u"), &us)
+    line_chart(
+        &stem.with_file_name(format!("{name}_y")),
+        &Axes::new(&format!("{title}: controlled variable"), "time (s)", "y"),
+        &ys,
+    )?;
+    line_chart(
+        &stem.with_file_name(format!("{name}_u")),
+        &Axes::new(&format!("{title}: manipulated variable"), "time (s)", "u"),
+        &us,
+    )
 }
 
 /// Learning curves of `ISE / ISE_optimum` on a log axis.

@@ -66,7 +66,13 @@ impl StudyArgs {
     /// Parses `--out DIR --seed N --interactions N --preset tuned|paper` (case fixed by the example).
     pub fn from_env(case: Case) -> Result<Self, LabError> {
         use lexopt::prelude::*;
-        let mut args = Self { case, out: PathBuf::from(format!("target/case_study_{}", case.number())), seed: 0, interactions: 1000, preset: Preset::Tuned };
+        let mut args = Self {
+            case,
+            out: PathBuf::from(format!("target/case_study_{}", case.number())),
+            seed: 0,
+            interactions: 1000,
+            preset: Preset::Tuned,
+        };
         let mut parser = lexopt::Parser::from_env();
         while let Some(arg) = parser.next()? {
             match arg {
@@ -75,7 +81,10 @@ impl StudyArgs {
                 Long("interactions") => args.interactions = parser.value()?.parse()?,
                 Long("preset") => args.preset = parser.value()?.string()?.parse()?,
                 Long("help") | Short('h') => {
-                    println!("usage: case_study_{} [--out DIR] [--seed N] [--interactions N] [--preset tuned|paper]", case.number());
+                    println!(
+                        "usage: case_study_{} [--out DIR] [--seed N] [--interactions N] [--preset tuned|paper]",
+                        case.number()
+                    );
                     std::process::exit(0);
                 }
                 _ => return Err(arg.unexpected().into()),
@@ -91,7 +100,13 @@ pub fn optimum(case: Case) -> Result<Optimum, LabError> {
 }
 
 /// Runs one algorithm with a progress bar.
-pub fn run(case: Case, preset: Preset, algorithm: Algorithm, interactions: usize, seed: u64) -> Result<TuneResult, LabError> {
+pub fn run(
+    case: Case,
+    preset: Preset,
+    algorithm: Algorithm,
+    interactions: usize,
+    seed: u64,
+) -> Result<TuneResult, LabError> {
     let cfg = TuneConfig { interactions, ..preset.config(case).with_algorithm(algorithm) };
     let bar = progress(interactions as u64, algorithm.name());
     let result = tune_with_progress(&case.closed_loop()?, &case.gain_box(), &cfg, seed, |p| {
@@ -113,7 +128,9 @@ pub fn case_study(args: &StudyArgs) -> Result<(), LabError> {
     let (emtd3, td3) = (emtd3?, td3?);
     println!("{case}, preset {}, seed {}, {} interactions", args.preset.name(), args.seed, args.interactions);
     println!("{:<10} {:>9} {:>9} {:>9} {:>10} {:>9}", "", "Kp", "τI", "τD", "ISE", "ratio");
-    let row = |name: &str, g: [f64; 3], ise: f64| println!("{name:<10} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>9.4}", g[0], g[1], g[2], ise, ise / opt.ise);
+    let row = |name: &str, g: [f64; 3], ise: f64| {
+        println!("{name:<10} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>9.4}", g[0], g[1], g[2], ise, ise / opt.ise)
+    };
     row("optimum", opt.gains, opt.ise);
     row("EMTD3", emtd3.gains, emtd3.ise);
     row("TD3", td3.gains, td3.ise);
@@ -125,11 +142,20 @@ pub fn case_study(args: &StudyArgs) -> Result<(), LabError> {
         &out.join(format!("fig{fig_explore}_explored")),
         &format!("{case}"),
         &case.gain_box(),
-        &[Explored { label: "TD3", gains: &td3.explored, colour: 1 }, Explored { label: "EMTD3", gains: &emtd3.explored, colour: 0 }],
+        &[
+            Explored { label: "TD3", gains: &td3.explored, colour: 1 },
+            Explored { label: "EMTD3", gains: &emtd3.explored, colour: 0 },
+        ],
         opt.gains,
     )?;
-    let curve = |r: &TuneResult, label: &str, colour| Series::line(label, r.learning_curve.iter().map(|&(i, ise)| (i as f64, ise / opt.ise)).collect(), colour);
-    learning_curves(&out.join(format!("fig{fig_curve}_learning_curves")), &format!("{case}: deterministic policy"), vec![curve(&emtd3, "EMTD3", 0), curve(&td3, "TD3", 1)])?;
+    let curve = |r: &TuneResult, label: &str, colour| {
+        Series::line(label, r.learning_curve.iter().map(|&(i, ise)| (i as f64, ise / opt.ise)).collect(), colour)
+    };
+    learning_curves(
+        &out.join(format!("fig{fig_curve}_learning_curves")),
+        &format!("{case}: deterministic policy"),
+        vec![curve(&emtd3, "EMTD3", 0), curve(&td3, "TD3", 1)],
+    )?;
     step_responses(
         &out.join(format!("fig{fig_step}_step_response")),
         &format!("{case}"),
@@ -137,8 +163,20 @@ pub fn case_study(args: &StudyArgs) -> Result<(), LabError> {
         &[("optimum".into(), opt.gains, 6), ("EMTD3".into(), emtd3.gains, 0), ("TD3".into(), td3.gains, 1)],
     )?;
     for (name, r) in [("emtd3", &emtd3), ("td3", &td3)] {
-        write_csv(&out.join(format!("case{n}_{name}_explored.csv")), &["interaction", "kp", "ti", "td", "ise"], r.explored.iter().zip(&r.explored_ise).enumerate().map(|(t, (g, ise))| vec![t as f64, g[0], g[1], g[2], *ise]))?;
-        write_csv(&out.join(format!("case{n}_{name}_learning_curve.csv")), &["interactions", "ise", "ratio"], r.learning_curve.iter().map(|&(i, ise)| vec![i as f64, ise, ise / opt.ise]))?;
+        write_csv(
+            &out.join(format!("case{n}_{name}_explored.csv")),
+            &["interaction", "kp", "ti", "td", "ise"],
+            r.explored
+                .iter()
+                .zip(&r.explored_ise)
+                .enumerate()
+                .map(|(t, (g, ise))| vec![t as f64, g[0], g[1], g[2], *ise]),
+        )?;
+        write_csv(
+            &out.join(format!("case{n}_{name}_learning_curve.csv")),
+            &["interactions", "ise", "ratio"],
+            r.learning_curve.iter().map(|&(i, ise)| vec![i as f64, ise, ise / opt.ise]),
+        )?;
     }
     println!("figures and CSV in {}", out.display());
     Ok(())

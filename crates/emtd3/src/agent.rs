@@ -434,7 +434,7 @@ impl Emtd3 {
         }
         let g = g.get_or_insert_with(|| net.zero_grad());
         g.zero();
-        net.backward(ws, MatRef::from_row_major_slice(d, b, 1), Some(g))?;
+        net.backward_params(ws, MatRef::from_row_major_slice(d, b, 1), g)?;
         Ok((loss, mean))
     }
 
@@ -519,7 +519,7 @@ impl Emtd3 {
         }
         let g = s.g_pi.get_or_insert_with(|| self.pi.zero_grad());
         g.zero();
-        self.pi.backward(&mut s.ws_pi, MatRef::from_row_major_slice(&s.d_actor, b, 2 * ad), Some(g))?;
+        self.pi.backward_params(&mut s.ws_pi, MatRef::from_row_major_slice(&s.d_actor, b, 2 * ad), g)?;
         Ok(loss)
     }
 
@@ -574,7 +574,7 @@ impl Emtd3 {
         }
         let g = s.g_mu.get_or_insert_with(|| self.mu.zero_grad());
         g.zero();
-        self.mu.backward(&mut s.ws_mu, MatRef::from_row_major_slice(&s.d_a, b, ad), Some(g))?;
+        self.mu.backward_params(&mut s.ws_mu, MatRef::from_row_major_slice(&s.d_a, b, ad), g)?;
         Ok(loss)
     }
 }

@@ -41,6 +41,27 @@ impl Activation {
         }
     }
 
+    /// `a = σ(z)` element-wise (the variant is matched once, outside the loop).
+    pub fn apply_slice(self, z: &[f64], a: &mut [f64]) {
+        let pairs = a.iter_mut().zip(z);
+        match self {
+            Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
+            Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
+            Activation::Tanh => pairs.for_each(|(a, &z)| *a = z.tanh()),
+            Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
+        }
+    }
+
+    /// `d ← d ⊙ σ'(z)` element-wise, given `z` and `a = σ(z)`.
+    pub fn backward_slice(self, z: &[f64], a: &[f64], d: &mut [f64]) {
+        match self {
+            Activation::Identity => {}
+            Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| *d = if z > 0.0 { *d } else { 0.0 }),
+            Activation::Tanh => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= 1.0 - a * a),
+            Activation::Sigmoid => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= a * (1.0 - a)),
+        }
+    }
+
     /// `σ'(z)` given the pre-activation `z` and the output `a = σ(z)`.
     #[inline]
     pub fn derivative(self, z: f64, a: f64) -> f64 {

@@ -295,10 +295,7 @@ impl Mlp {
             let input = if l == 0 { ws.input.as_slice() } else { prev[l - 1].as_slice() };
             let x_l = MatRef::from_row_major_slice(input, batch, i);
             dense::forward(w, b, x_l, MatMut::from_row_major_slice_mut(&mut ws.z[l], batch, o));
-            let act = self.activation(l);
-            for (a, &z) in rest[0].iter_mut().zip(&ws.z[l]) {
-                *a = act.apply(z);
-            }
+            self.activation(l).apply_slice(&ws.z[l], &mut rest[0]);
         }
         ws.ready = true;
         let out = self.output_dim();
@@ -315,8 +312,27 @@ impl Mlp {
         &self,
         ws: &'w mut Workspace,
         d_out: MatRef<'_, f64>,
-        mut grads: Option<&mut Gradients>,
+        grads: Option<&mut Gradients>,
     ) -> Result<MatRef<'w, f64>> {
+        self.backward_impl(ws, d_out, grads, true)?;
+        let (batch, d0) = (ws.batch, self.input_dim());
+        Ok(MatRef::from_row_major_slice(&ws.delta[..batch * d0], batch, d0))
+    }
+
+    /// [`Mlp::backward`] for the parameter gradients only: skips the first layer's `∂L/∂x`
+    /// product (one of the `3 L` matrix products), which a network's own update does not need.
+    #[track_caller]
+    pub fn backward_params(&self, ws: &mut Workspace, d_out: MatRef<'_, f64>, grads: &mut Gradients) -> Result<()> {
+        self.backward_impl(ws, d_out, Some(grads), false)
+    }
+
+    fn backward_impl(
+        &self,
+        ws: &mut Workspace,
+        d_out: MatRef<'_, f64>,
+        mut grads: Option<&mut Gradients>,
+        input_grad: bool,
+    ) -> Result<()> {
         if !ws.ready || ws.sizes != self.sizes {
             return Err(NnError::BadState {
                 reason: "backward needs a forward pass of this network in the workspace".into(),
@@ -330,13 +346,12 @@ impl Mlp {
         let layers = self.sizes.len() - 1;
         let out = self.output_dim();
         // Δ_L = ∂L/∂y ⊙ σ'(z_L)
-        let act = self.activation(layers - 1);
         for r in 0..batch {
             for c in 0..out {
-                let k = r * out + c;
-                ws.delta[k] = d_out[(r, c)] * act.derivative(ws.z[layers - 1][k], ws.a[layers - 1][k]);
+                ws.delta[r * out + c] = d_out[(r, c)];
             }
         }
+        self.activation(layers - 1).backward_slice(&ws.z[layers - 1], &ws.a[layers - 1], &mut ws.delta[..batch * out]);
         for l in (0..layers).rev() {
             let (i, o) = (self.sizes[l], self.sizes[l + 1]);
             let (w, _) = self.layer(l);
@@ -348,19 +363,16 @@ impl Mlp {
                 let (gw, gb) = g.data[off..off + i * o + o].split_at_mut(i * o);
                 (MatMut::from_row_major_slice_mut(gw, o, i), gb)
             });
-            let dx = MatMut::from_row_major_slice_mut(&mut ws.delta_prev[..batch * i], batch, i);
-            dense::backward(w, x_l, delta, g, Some(dx));
+            let dx = (l > 0 || input_grad)
+                .then(|| MatMut::from_row_major_slice_mut(&mut ws.delta_prev[..batch * i], batch, i));
+            dense::backward(w, x_l, delta, g, dx);
             if l > 0 {
                 // Δ_{l−1} = (Δ_l W_l) ⊙ σ'(z_{l−1})
-                let act = self.activation(l - 1);
-                for k in 0..batch * i {
-                    ws.delta_prev[k] *= act.derivative(ws.z[l - 1][k], ws.a[l - 1][k]);
-                }
+                self.activation(l - 1).backward_slice(&ws.z[l - 1], &ws.a[l - 1], &mut ws.delta_prev[..batch * i]);
             }
             core::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
-        let d0 = self.input_dim();
-        Ok(MatRef::from_row_major_slice(&ws.delta[..batch * d0], batch, d0))
+        Ok(())
     }
 
     /// Forward pass of one sample (acting); uses `ws` as scratch and returns the output row.

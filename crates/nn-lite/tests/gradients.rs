@@ -131,3 +131,17 @@ fn workspace_is_reused_without_reallocating() {
         assert_eq!(ptr, ws.output().as_ptr());
     }
 }
+
+#[test]
+fn parameter_only_backward_gives_the_same_gradients() {
+    let net = MlpConfig::new(&[4, 6, 3]).build(8).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let (x, c) = (random(5, 4, &mut rng), random(5, 3, &mut rng));
+    let mut ws = Workspace::default();
+    let (mut full, mut params) = (net.zero_grad(), net.zero_grad());
+    net.forward(x.as_ref(), &mut ws).unwrap();
+    net.backward(&mut ws, c.as_ref(), Some(&mut full)).unwrap();
+    net.forward(x.as_ref(), &mut ws).unwrap();
+    net.backward_params(&mut ws, c.as_ref(), &mut params).unwrap();
+    assert_eq!(full, params);
+}

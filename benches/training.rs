@@ -1,0 +1,93 @@
+//! One agent update, one training interaction, one whole training run (Case I).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use emtd3::{Algorithm, Emtd3, Emtd3Config, PidEnvConfig, PidTuningEnv, TuneConfig, tune};
+use pid_plant::paper;
+use rl_core::{ActMode, Agent, Env, ReplayBuffer, Transition, UniformReplay};
+
+/// An agent and a buffer after `warm` interactions on the paper's Case I.
+fn warmed(
+    algorithm: Algorithm,
+    warm: usize,
+    hidden: usize,
+    batch: usize,
+) -> (Emtd3, UniformReplay, PidTuningEnv, Vec<f64>) {
+    let mut env = PidTuningEnv::new(paper::closed_loop().unwrap(), paper::case_i_box(), PidEnvConfig::tuned()).unwrap();
+    let cfg = Emtd3Config {
+        hidden: vec![hidden, hidden],
+        batch_size: batch,
+        ..Emtd3Config::tuned().with_algorithm(algorithm)
+    };
+    let mut agent = Emtd3::new(cfg, 30, 3, 0).unwrap();
+    let mut buf = UniformReplay::new(100_000, 30, 3).unwrap();
+    let mut obs = env.reset(0).unwrap();
+    for _ in 0..warm {
+        interaction(&mut agent, &mut buf, &mut env, &mut obs);
+    }
+    (agent, buf, env, obs)
+}
+
+/// One closed-loop run plus one agent update.
+fn interaction(agent: &mut Emtd3, buf: &mut UniformReplay, env: &mut PidTuningEnv, obs: &mut Vec<f64>) {
+    let (mut u, mut a) = ([0.0; 3], [0.0; 3]);
+    agent.act(obs, ActMode::Explore, &mut u).unwrap();
+    env.action_space().from_unit(&u, &mut a).unwrap();
+    let step = env.step(&a).unwrap();
+    let t = Transition {
+        observation: obs,
+        action: &u,
+        reward: step.reward,
+        next_observation: &step.observation,
+        terminated: false,
+    };
+    buf.push(t).unwrap();
+    agent.observe(&t).unwrap();
+    agent.update(buf).unwrap();
+    *obs = if step.done() { env.reset(0).unwrap() } else { step.observation };
+}
+
+fn updates(c: &mut Criterion) {
+    let mut g = c.benchmark_group("update");
+    for (name, alg, hidden, batch) in [
+        ("td3_h64_b40", Algorithm::Td3, 64, 40),
+        ("emtd3_warmup_h64_b40", Algorithm::Sac, 64, 40),
+        ("td3_h64_b256", Algorithm::Td3, 64, 256),
+        ("td3_h256_b40", Algorithm::Td3, 256, 40),
+    ] {
+        let (mut agent, buf, _, _) = warmed(alg, 200, hidden, batch);
+        // Alternate time-steps, as in training (the actor updates on every second one).
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                agent
+                    .observe(&Transition {
+                        observation: &[0.0; 30],
+                        action: &[0.0; 3],
+                        reward: 0.0,
+                        next_observation: &[0.0; 30],
+                        terminated: false,
+                    })
+                    .unwrap();
+                black_box(agent.update(&buf).unwrap())
+            })
+        });
+    }
+    g.finish();
+}
+
+fn training(c: &mut Criterion) {
+    let mut g = c.benchmark_group("training");
+    let (mut agent, mut buf, mut env, mut obs) = warmed(Algorithm::Emtd3, 200, 64, 40);
+    g.bench_function("interaction", |b| b.iter(|| interaction(&mut agent, &mut buf, &mut env, &mut obs)));
+    g.sample_size(10);
+    let lp = paper::closed_loop().unwrap();
+    let cfg = TuneConfig::tuned();
+    g.bench_function("case_i_run_1000", |b| {
+        b.iter(|| tune(&lp, &paper::case_i_box(), &cfg, black_box(0)).unwrap().ise)
+    });
+    g.finish();
+}
+
+criterion_group!(benches, updates, training);
+criterion_main!(benches);
