@@ -50,7 +50,7 @@ pub fn coverage(explored: &[[f64; 3]], gain_box: &GainBox) -> f64 {
 /// assert_eq!(interactions_to(&[(10, 1.2)], 0.05), None);
 /// ```
 pub fn interactions_to(curve: &[(usize, f64)], tol: f64) -> Option<usize> {
-    let last_bad = curve.iter().rposition(|&(_, r)| !(r <= 1.0 + tol));
+    let last_bad = curve.iter().rposition(|&(_, r)| r.is_nan() || r > 1.0 + tol);
     match last_bad {
         None => curve.first().map(|p| p.0),
         Some(k) => curve.get(k + 1).map(|p| p.0),
