@@ -172,8 +172,9 @@ pub fn run_shard(
     optimum: OptimumRecord,
     on_done: impl Fn() + Sync,
 ) -> Result<Partial, LabError> {
+    // In (method, seed) order, as `merge` orders them.
     let jobs: Vec<(&str, u64)> =
-        (0..seeds).filter(|s| s % shards == shard).flat_map(|s| METHODS.iter().map(move |&m| (m, s))).collect();
+        METHODS.iter().flat_map(|&m| (0..seeds).filter(|s| s % shards == shard).map(move |s| (m, s))).collect();
     let records = jobs
         .par_iter()
         .map(|&(m, s)| {
