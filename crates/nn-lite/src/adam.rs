@@ -140,12 +140,17 @@ impl Adam {
         let (bc1, bc2) = (1.0 - c.beta1.powi(t), 1.0 - c.beta2.powi(t));
         let step = c.lr / bc1;
         let inv_sqrt_bc2 = 1.0 / bc2.sqrt();
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            let g = g * scale + c.weight_decay * *p;
-            *m = c.beta1 * *m + (1.0 - c.beta1) * g;
-            *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
-            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + c.eps);
-        }
+        let (m, v) = (&mut self.m, &mut self.v);
+        // Compiled for the widest vector unit available (pulp's safe runtime dispatch); the
+        // arithmetic is the same IEEE operations element by element, so results are identical.
+        crate::dense::arch().dispatch(|| {
+            for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
+                let g = g * scale + c.weight_decay * *p;
+                *m = c.beta1 * *m + (1.0 - c.beta1) * g;
+                *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
+                *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + c.eps);
+            }
+        });
         Ok(())
     }
 

@@ -7,6 +7,12 @@
 //!
 //! Every product is one `faer::linalg::matmul::matmul` into a preallocated output with
 //! `Par::Seq`: at RL's shapes (tens of rows, ≤ 256 columns) threading costs more than it saves.
+//!
+//! After the products, [`clear_upper_state`] runs: faer 0.24's x86 GEMM kernels return with the
+//! upper halves of the vector registers dirty, and every legacy-SSE instruction after that
+//! (all of this workspace's own floating-point code, compiled for baseline x86-64) then carries
+//! a false dependency. Measured on this machine's AMD EPYC: an Adam step over 6401 parameters
+//! takes 12.4 µs normally and 63 µs after one faer product (`docs/PERFORMANCE.md`).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -20,6 +26,7 @@ pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: 
         }
     }
     matmul(z.rb_mut(), Accum::Add, x, w.transpose(), 1.0, Par::Seq);
+    clear_upper_state();
 }
 
 /// Accumulates `∂W += Δᵀ X`, `∂b += Σ Δ` (when given) and writes `∂X = Δ W` (when given).
@@ -42,6 +49,28 @@ pub(crate) fn backward(
     if let Some(dx) = dx {
         matmul(dx, Accum::Replace, delta, w, 1.0, Par::Seq);
     }
+    clear_upper_state();
 }
 
 use faer::reborrow::ReborrowMut as _;
+
+/// The best instruction set of this CPU, detected once.
+pub(crate) fn arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
+}
+
+/// Returns the vector unit to a clean upper state (`vzeroupper`) without `unsafe`: pulp's safe
+/// runtime dispatch runs a small loop that LLVM vectorises with the widest registers inside a
+/// function compiled for AVX2 (or AVX-512), and LLVM ends such a function with `vzeroupper`.
+/// About 10 ns; a plain loop on CPUs without AVX.
+#[inline]
+pub(crate) fn clear_upper_state() {
+    arch().dispatch(|| {
+        // Memory the optimiser cannot see through, so the vector loop is really emitted.
+        let mut buf = [0.0f64; 16];
+        let b = core::hint::black_box(&mut buf);
+        b.iter_mut().for_each(|x| *x += 1.0);
+        core::hint::black_box(b);
+    });
+}

@@ -335,6 +335,7 @@ impl ClosedLoop {
     /// ISE exceeds `bound` (ISE only grows with `n`). Searches use it to skip hopeless gains.
     pub fn simulate_bounded(&self, gains: PidGains, traj: &mut Trajectory, bound: f64) -> Result<Option<f64>> {
         let mut pid = Pid::new(gains, self.options, self.plant.dt(), Some(self.actuator))?;
+        clear_upper_state();
         let h = self.horizon;
         // Size the buffers once (no allocation when they are already this large).
         for v in [&mut traj.y, &mut traj.u, &mut traj.y_sp, &mut traj.e] {
@@ -425,4 +426,20 @@ impl ClosedLoop {
     pub fn ise_or_inf(&self, gains: PidGains, traj: &mut Trajectory) -> f64 {
         self.simulate(gains, traj).unwrap_or(f64::INFINITY)
     }
+}
+
+/// Returns the vector unit to a clean upper state (`vzeroupper`) before the hot loop, without
+/// `unsafe`: pulp's safe runtime dispatch runs a small vectorised loop inside a function compiled
+/// for AVX2/AVX-512, which LLVM ends with `vzeroupper`. faer 0.24's x86 kernels return with the
+/// upper halves of the vector registers dirty; this crate's loop, compiled for baseline x86-64
+/// (SSE2), then carries a false dependency on every instruction: 891 ns → 2653 ns per paper run
+/// on this machine's AMD EPYC. About 10 ns. (`nn-lite` has the same guard after its products.)
+fn clear_upper_state() {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    ARCH.get_or_init(pulp::Arch::new).dispatch(|| {
+        let mut buf = [0.0f64; 16];
+        let b = core::hint::black_box(&mut buf);
+        b.iter_mut().for_each(|x| *x += 1.0);
+        core::hint::black_box(b);
+    });
 }
