@@ -13,11 +13,13 @@ fn warmed(
     warm: usize,
     hidden: usize,
     batch: usize,
+    critic: nn_lite::Activation,
 ) -> (Emtd3, UniformReplay, PidTuningEnv, Vec<f64>) {
     let mut env = PidTuningEnv::new(paper::closed_loop().unwrap(), paper::case_i_box(), PidEnvConfig::tuned()).unwrap();
     let cfg = Emtd3Config {
         hidden: vec![hidden, hidden],
         batch_size: batch,
+        critic_activation: critic,
         ..Emtd3Config::tuned().with_algorithm(algorithm)
     };
     let mut agent = Emtd3::new(cfg, 30, 3, 0).unwrap();
@@ -50,13 +52,15 @@ fn interaction(agent: &mut Emtd3, buf: &mut UniformReplay, env: &mut PidTuningEn
 
 fn updates(c: &mut Criterion) {
     let mut g = c.benchmark_group("update");
-    for (name, alg, hidden, batch) in [
-        ("td3_h64_b40", Algorithm::Td3, 64, 40),
-        ("emtd3_warmup_h64_b40", Algorithm::Sac, 64, 40),
-        ("td3_h64_b256", Algorithm::Td3, 64, 256),
-        ("td3_h256_b40", Algorithm::Td3, 256, 40),
+    use nn_lite::Activation::{Relu, Tanh};
+    for (name, alg, hidden, batch, act) in [
+        ("td3_h64_b40", Algorithm::Td3, 64, 40, Relu),
+        ("td3_h64_b40_tanh_critics", Algorithm::Td3, 64, 40, Tanh),
+        ("emtd3_warmup_h64_b40", Algorithm::Sac, 64, 40, Relu),
+        ("td3_h64_b256", Algorithm::Td3, 64, 256, Relu),
+        ("td3_h256_b40", Algorithm::Td3, 256, 40, Relu),
     ] {
-        let (mut agent, buf, _, _) = warmed(alg, 200, hidden, batch);
+        let (mut agent, buf, _, _) = warmed(alg, 200, hidden, batch, act);
         // Alternate time-steps, as in training (the actor updates on every second one).
         g.bench_function(name, |b| {
             b.iter(|| {
@@ -78,7 +82,7 @@ fn updates(c: &mut Criterion) {
 
 fn training(c: &mut Criterion) {
     let mut g = c.benchmark_group("training");
-    let (mut agent, mut buf, mut env, mut obs) = warmed(Algorithm::Emtd3, 200, 64, 40);
+    let (mut agent, mut buf, mut env, mut obs) = warmed(Algorithm::Emtd3, 200, 64, 40, nn_lite::Activation::Tanh);
     g.bench_function("interaction", |b| b.iter(|| interaction(&mut agent, &mut buf, &mut env, &mut obs)));
     g.sample_size(10);
     let lp = paper::closed_loop().unwrap();

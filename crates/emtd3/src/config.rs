@@ -125,6 +125,10 @@ pub struct Emtd3Config {
     pub exploration_noise: Schedule,
     /// Hidden widths of all networks.
     pub hidden: Vec<usize>,
+    /// Hidden activation of the critics (ReLU by default).
+    pub critic_activation: nn_lite::Activation,
+    /// Hidden activation of both actors (ReLU by default).
+    pub actor_activation: nn_lite::Activation,
     /// `log σ` bounds of the stochastic actor (SB3: `[−20, 2]`).
     pub log_std_bounds: (f64, f64),
     /// What `μ_φ2` knows at the hand-off.
@@ -161,6 +165,8 @@ impl Emtd3Config {
             temperature: Temperature::Scheduled(Schedule::InverseLinear { start: 2.0, increment: 0.005 }),
             exploration_noise: Schedule::Exponential { start: 0.05f64.sqrt(), decay: 0.005, floor: 0.0 },
             hidden: vec![64, 64],
+            critic_activation: nn_lite::Activation::Relu,
+            actor_activation: nn_lite::Activation::Relu,
             log_std_bounds: (-20.0, 2.0),
             handoff: HandOff::Fresh,
             pre_activation_penalty: 0.0,
@@ -191,6 +197,7 @@ impl Emtd3Config {
     /// | `critic_lr` | 0.0005 | 0.01 | the critic must resolve 1 % differences of ISE within the run |
     /// | `gamma` | 0.99 | 0 | one interaction's reward does not depend on the state it leaves: bootstrapping only adds noise |
     /// | `pre_activation_penalty`, `threshold` | — | 3, 1 | keeps `μ_φ2` off the box edges, unbiased for `|a| ≤ tanh 1` |
+    /// | `critic_activation` | — (ReLU here) | tanh | at `critic_lr = 0.01`, 90 % of a ReLU critic's gradient entries are exactly 0 (dead units) |
     ///
     /// Use it with [`crate::PidEnvConfig::tuned`] (log-ISE reward, one run per episode).
     pub fn tuned() -> Self {
@@ -200,6 +207,7 @@ impl Emtd3Config {
             gamma: 0.0,
             pre_activation_penalty: 3.0,
             pre_activation_threshold: 1.0,
+            critic_activation: nn_lite::Activation::Tanh,
             ..Self::case_i()
         }
     }
