@@ -5,7 +5,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use emtd3::{Algorithm, Emtd3, Emtd3Config, PidEnvConfig, PidTuningEnv, TuneConfig, tune};
 use pid_plant::paper;
-use rl_core::{ActMode, Agent, Env, ReplayBuffer, Transition, UniformReplay};
+use rl_core::{Agent, Env, Transition, UniformReplay};
 
 /// An agent and a buffer after `warm` interactions on the paper's Case I.
 fn warmed(
@@ -34,18 +34,7 @@ fn warmed(
 /// One closed-loop run plus one agent update.
 fn interaction(agent: &mut Emtd3, buf: &mut UniformReplay, env: &mut PidTuningEnv, obs: &mut Vec<f64>) {
     let (mut u, mut a) = ([0.0; 3], [0.0; 3]);
-    agent.act(obs, ActMode::Explore, &mut u).unwrap();
-    env.action_space().from_unit(&u, &mut a).unwrap();
-    let step = env.step(&a).unwrap();
-    let t = Transition {
-        observation: obs,
-        action: &u,
-        reward: step.reward,
-        next_observation: &step.observation,
-        terminated: false,
-    };
-    buf.push(t).unwrap();
-    agent.observe(&t).unwrap();
+    let step = rl_core::interact(env, agent, buf, obs, &mut u, &mut a).unwrap();
     agent.update(buf).unwrap();
     *obs = if step.done() { env.reset(0).unwrap() } else { step.observation };
 }

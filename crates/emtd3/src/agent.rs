@@ -128,10 +128,13 @@ impl Emtd3 {
         // Line 1: θ1, θ2, φ1, φ2 initialised (PyTorch's default init, seeded).
         let q1 = critic.build(rng.next_u64())?;
         let q2 = critic.build(rng.next_u64())?;
-        let pi = MlpConfig::new(&sizes(obs_dim, &cfg.hidden, 2 * act_dim)).hidden(cfg.actor_activation).build(rng.next_u64())?;
-        let mu =
-            MlpConfig::new(&sizes(obs_dim, &cfg.hidden, act_dim))
-            .hidden(cfg.actor_activation).output(Activation::Identity).build(rng.next_u64())?;
+        let pi = MlpConfig::new(&sizes(obs_dim, &cfg.hidden, 2 * act_dim))
+            .hidden(cfg.actor_activation)
+            .build(rng.next_u64())?;
+        let mu = MlpConfig::new(&sizes(obs_dim, &cfg.hidden, act_dim))
+            .hidden(cfg.actor_activation)
+            .output(Activation::Identity)
+            .build(rng.next_u64())?;
         let critic_adam = AdamConfig::new(cfg.critic_lr);
         let actor_adam = AdamConfig::new(cfg.actor_lr);
         let (log_beta, beta_opt) = match cfg.temperature {

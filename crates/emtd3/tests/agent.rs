@@ -2,8 +2,8 @@
 
 use emtd3::*;
 use rl_core::{
-    ActMode, Agent, AgentExt, Checkpoint, Env, QuadraticBandit, ReplayBuffer, Schedule, TrainConfig, Transition,
-    UniformReplay, train,
+    ActMode, Agent, AgentExt, Checkpoint, Env, QuadraticBandit, ReplayBuffer, Schedule, TrainConfig, UniformReplay,
+    train,
 };
 
 fn bandit() -> QuadraticBandit {
@@ -11,7 +11,13 @@ fn bandit() -> QuadraticBandit {
 }
 
 fn small(algorithm: Algorithm) -> Emtd3Config {
-    let cfg = Emtd3Config { hidden: vec![32, 32], warmup_steps: 40, ..Emtd3Config::tuned().with_algorithm(algorithm) };
+    // The bandit is not the PID problem: ReLU critics (the library default) learn it in 400 steps.
+    let cfg = Emtd3Config {
+        hidden: vec![32, 32],
+        warmup_steps: 40,
+        critic_activation: nn_lite::Activation::Relu,
+        ..Emtd3Config::tuned().with_algorithm(algorithm)
+    };
     match algorithm {
         // Table II's β schedule is still 0.4 at t = 400, heavier than the bandit's rewards in
         // [−3, 0]: plain SAC learns its temperature instead.
@@ -53,20 +59,8 @@ fn same_seed_same_run_bit_for_bit() {
 }
 
 fn push(buf: &mut UniformReplay, env: &mut QuadraticBandit, agent: &mut Emtd3, obs: &mut Vec<f64>) {
-    let mut u = [0.0; 3];
-    agent.act(obs, ActMode::Explore, &mut u).unwrap();
-    let mut a = [0.0; 3];
-    env.action_space().from_unit(&u, &mut a).unwrap();
-    let step = env.step(&a).unwrap();
-    let t = Transition {
-        observation: obs,
-        action: &u,
-        reward: step.reward,
-        next_observation: &step.observation,
-        terminated: false,
-    };
-    buf.push(t).unwrap();
-    agent.observe(&t).unwrap();
+    let (mut u, mut a) = ([0.0; 3], [0.0; 3]);
+    let step = rl_core::interact(env, agent, buf, obs, &mut u, &mut a).unwrap();
     *obs = step.observation;
 }
 

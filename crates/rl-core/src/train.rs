@@ -5,7 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, UpdateStats};
-use crate::env::Env;
+use crate::env::{Env, Step};
 use crate::error::{Result, RlError, check_len};
 use crate::replay::{ReplayBuffer, Transition};
 
@@ -119,6 +119,48 @@ pub struct Progress {
     pub last_evaluation: Option<f64>,
 }
 
+/// One interaction (steps 1–3 of [`train`]): the agent acts, exploring, on `observation`; the
+/// action (written to `unit`, agent units) is mapped into the environment's box and clamped
+/// (written to `action`); the environment steps; the transition is stored in `buffer` and shown
+/// to [`Agent::observe`]. Returns the step; resetting on `done` is the caller's.
+///
+/// ```
+/// use rl_core::{interact, Env, QuadraticBandit, RandomAgent, ReplayBuffer, UniformReplay};
+/// let mut env = QuadraticBandit::new(vec![0.0], vec![2.0], vec![1.0], 5)?;
+/// let (mut agent, mut buf) = (RandomAgent::new(1, 1, 0)?, UniformReplay::new(10, 1, 1)?);
+/// let obs = env.reset(0)?;
+/// let (mut u, mut a) = ([0.0], [0.0]);
+/// let step = interact(&mut env, &mut agent, &mut buf, &obs, &mut u, &mut a)?;
+/// assert_eq!((buf.len(), a[0]), (1, u[0] + 1.0));
+/// assert!(step.reward <= 0.0);
+/// # Ok::<(), rl_core::RlError>(())
+/// ```
+pub fn interact<E: Env + ?Sized, A: Agent + ?Sized>(
+    env: &mut E,
+    agent: &mut A,
+    buffer: &mut dyn ReplayBuffer,
+    observation: &[f64],
+    unit: &mut [f64],
+    action: &mut [f64],
+) -> Result<Step<E::Info>> {
+    agent.act(observation, ActMode::Explore, unit)?;
+    let space = env.action_space();
+    space.from_unit(unit, action)?;
+    space.clamp(action)?;
+    let step = env.step(action)?;
+    check_len("Env::step observation", env.observation_dim(), step.observation.len())?;
+    let transition = Transition {
+        observation,
+        action: unit,
+        reward: step.reward,
+        next_observation: &step.observation,
+        terminated: step.terminated,
+    };
+    buffer.push(transition)?;
+    agent.observe(&transition)?;
+    Ok(step)
+}
+
 /// Runs `agent` in `env` for `config.interactions` interactions.
 ///
 /// Interaction `t = 0, 1, …`:
@@ -174,21 +216,7 @@ pub fn train<E: Env, A: Agent + ?Sized>(
     check_len("Env::reset observation", obs_dim, obs.len())?;
     let mut last_eval = None;
     for t in 0..n {
-        agent.act(&obs, ActMode::Explore, &mut unit)?;
-        let space = env.action_space();
-        space.from_unit(&unit, &mut action)?;
-        space.clamp(&mut action)?;
-        let step = env.step(&action)?;
-        check_len("Env::step observation", obs_dim, step.observation.len())?;
-        let transition = Transition {
-            observation: &obs,
-            action: &unit,
-            reward: step.reward,
-            next_observation: &step.observation,
-            terminated: step.terminated,
-        };
-        buffer.push(transition)?;
-        agent.observe(&transition)?;
+        let step = interact(env, agent, buffer, &obs, &mut unit, &mut action)?;
         report.rewards.push(step.reward);
         report.actions.extend_from_slice(&action);
         report.infos.push(step.info.clone());
