@@ -37,6 +37,7 @@ struct Scratch {
     d_a: Vec<f64>,
     d_actor: Vec<f64>,
     pi_out: Vec<f64>,
+    eps_row: Vec<f64>,
     g_q1: Option<Gradients>,
     g_q2: Option<Gradients>,
     g_pi: Option<Gradients>,
@@ -264,17 +265,13 @@ impl Emtd3 {
         match self.phase() {
             // Line 5: a ~ π_φ1(·|s)
             Phase::Stochastic => {
-                let out = self.pi.forward_row(observation, &mut self.s.ws_row)?;
-                let mut eps = [0.0; 16];
-                let eps = if d <= 16 {
-                    &mut eps[..d]
-                } else {
-                    return Err(Emtd3Error::InvalidConfig { what: "act_dim", value: d as f64, expected: "<= 16" });
-                };
-                for e in eps.iter_mut() {
+                let s = &mut self.s;
+                s.eps_row.resize(d, 0.0);
+                for e in s.eps_row.iter_mut() {
                     *e = self.rng.sample(StandardNormal);
                 }
-                squashed_sample(out, eps, self.cfg.log_std_bounds, action);
+                let out = self.pi.forward_row(observation, &mut s.ws_row)?;
+                squashed_sample(out, &s.eps_row, self.cfg.log_std_bounds, action);
             }
             // Line 7: a = clip(μ_φ2(s) + ε, a_low, a_high), ε ~ N(0, σ_t²) with σ_t decaying
             Phase::Deterministic => {

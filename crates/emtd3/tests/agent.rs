@@ -221,3 +221,58 @@ fn acting_checks_its_inputs() {
     assert!(empty.is_empty());
     assert!(agent.update(&empty).is_err());
 }
+
+#[test]
+fn train_during_warmup_hand_off_also_trains_the_deterministic_actor() {
+    let cfg = Emtd3Config {
+        warmup_steps: 10,
+        policy_delay: 2,
+        handoff: HandOff::TrainDuringWarmup,
+        ..small(Algorithm::Emtd3)
+    };
+    let mut agent = Emtd3::new(cfg, 3, 3, 0).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for _ in 0..10 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    assert_eq!(agent.phase(), Phase::Deterministic);
+    assert_eq!(agent.stochastic_actor_updates(), 10);
+    assert_eq!(agent.deterministic_actor_updates(), 5, "t = 0, 2, 4, 6, 8");
+}
+
+#[test]
+fn the_averaged_policy_answers_with_the_target_actor() {
+    let run = |policy, tau| {
+        let cfg = Emtd3Config { deterministic_policy: policy, tau, policy_delay: 1, ..small(Algorithm::Td3) };
+        let mut agent = Emtd3::new(cfg, 3, 3, 7).unwrap();
+        let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+        for _ in 0..15 {
+            push(&mut buf, &mut env, &mut agent, &mut obs);
+            agent.update(&buf).unwrap();
+        }
+        agent.act_vec(&[0.1, -0.2, 0.3], ActMode::Deterministic).unwrap()
+    };
+    let (online, averaged) = (run(DeterministicPolicy::Online, 0.006), run(DeterministicPolicy::Averaged, 0.006));
+    assert_ne!(online, averaged, "a slow average lags the online actor");
+    // With τ = 1 the target is the online actor after every (undelayed) actor step.
+    assert_eq!(run(DeterministicPolicy::Online, 1.0), run(DeterministicPolicy::Averaged, 1.0));
+}
+
+#[test]
+fn the_actor_learning_rate_follows_its_schedule() {
+    let schedule = Schedule::Linear { start: 0.01, end: 0.001, steps: 100 };
+    let cfg = Emtd3Config { actor_lr_schedule: Some(schedule), ..small(Algorithm::Emtd3) };
+    let mut agent = Emtd3::new(cfg, 3, 3, 0).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for _ in 0..30 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    let state = agent.checkpoint();
+    // The last update belonged to time-step 29.
+    for opt in &state.optimisers[2..] {
+        assert_eq!(opt.config().lr, schedule.value(29));
+    }
+    assert_eq!(state.optimisers[0].config().lr, Emtd3Config::tuned().critic_lr);
+}
