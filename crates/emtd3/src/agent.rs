@@ -362,6 +362,7 @@ impl Emtd3 {
         }
 
         // Line 19: one gradient step on 1/|B| Σ (Q_θi(s, a) − y)² for each critic.
+        stack(&s.batch.observations, &s.batch.actions, od, ad, &mut s.sa);
         let (loss1, mean1) = self.critic_grad(0)?;
         let (loss2, mean2) = self.critic_grad(1)?;
         if !(loss1.is_finite() && loss2.is_finite()) {
@@ -413,12 +414,11 @@ impl Emtd3 {
         })
     }
 
-    /// Critic `i`'s loss `1/|B| Σ (Q_θi(s, a) − y)²` on the batch and targets in the scratch,
-    /// with its gradient written into the scratch. Returns `(loss, mean Q)`.
+    /// Critic `i`'s loss `1/|B| Σ (Q_θi(s, a) − y)²` on the stacked batch `[s | a]` and the targets
+    /// in the scratch, with its gradient written into the scratch. Returns `(loss, mean Q)`.
     fn critic_grad(&mut self, i: usize) -> Result<(f64, f64)> {
         let (od, ad, b) = (self.obs_dim, self.act_dim, self.cfg.batch_size);
         let s = &mut self.s;
-        stack(&s.batch.observations, &s.batch.actions, od, ad, &mut s.sa);
         let sa = MatRef::from_row_major_slice(&s.sa, b, od + ad);
         let (net, ws, d, g) = if i == 0 {
             (&self.q1, &mut s.ws_q1, &mut s.d_q1, &mut s.g_q1)
@@ -755,6 +755,8 @@ mod tests {
     #[test]
     fn critic_loss_gradient_matches_finite_differences() {
         let mut agent = setup(Algorithm::Emtd3);
+        let s = &mut agent.s;
+        stack(&s.batch.observations, &s.batch.actions, 4, 2, &mut s.sa);
         agent.critic_grad(0).unwrap();
         let g = agent.s.g_q1.clone().unwrap();
         check(
