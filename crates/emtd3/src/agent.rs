@@ -87,6 +87,7 @@ pub struct Emtd3 {
     rng: ChaCha8Rng,
     observed: u64,
     updates: u64,
+    inherited: bool,
     stochastic_actor_updates: u64,
     deterministic_actor_updates: u64,
     s: Scratch,
@@ -160,6 +161,7 @@ impl Emtd3 {
             rng,
             observed: 0,
             updates: 0,
+            inherited: false,
             stochastic_actor_updates: 0,
             deterministic_actor_updates: 0,
             obs_dim,
@@ -216,11 +218,32 @@ impl Emtd3 {
         self.cfg.exploration_noise.value(timestep.saturating_sub(warm))
     }
 
+    /// [`HandOff::InheritMean`]: copies the stochastic actor's mean into `μ_φ2` and `μ_φ2'` once,
+    /// at the first use of the deterministic phase.
+    fn ensure_handoff(&mut self) -> Result<()> {
+        if self.cfg.handoff != HandOff::InheritMean || self.inherited || self.cfg.effective_warmup() == 0 {
+            return Ok(());
+        }
+        // Same hidden layers; the output layer keeps the first `act_dim` rows (the means).
+        let (h, ad) = (self.cfg.hidden.last().copied().unwrap_or(self.obs_dim), self.act_dim);
+        let prefix = self.mu.num_params() - (ad * h + ad);
+        let (src, dst) = (self.pi.params(), self.mu.params_mut());
+        dst[..prefix].copy_from_slice(&src[..prefix]);
+        dst[prefix..prefix + ad * h].copy_from_slice(&src[prefix..prefix + ad * h]);
+        dst[prefix + ad * h..].copy_from_slice(&src[prefix + 2 * ad * h..prefix + 2 * ad * h + ad]);
+        self.mu_target.copy_from(&self.mu)?;
+        self.inherited = true;
+        Ok(())
+    }
+
     /// The deterministic policy at `observation`: `tanh μ_φ1(s)` (the stochastic actor's mean)
     /// during the warm-up, `μ_φ2(s)` afterwards.
     pub fn deterministic_action(&mut self, observation: &[f64], action: &mut [f64]) -> Result<()> {
         self.check_io(observation, action)?;
         let d = self.act_dim;
+        if self.phase() == Phase::Deterministic {
+            self.ensure_handoff()?;
+        }
         match self.phase() {
             Phase::Stochastic => {
                 let out = self.pi.forward_row(observation, &mut self.s.ws_row)?;
@@ -262,6 +285,9 @@ impl Emtd3 {
     fn explore(&mut self, observation: &[f64], action: &mut [f64]) -> Result<()> {
         self.check_io(observation, action)?;
         let d = self.act_dim;
+        if self.phase() == Phase::Deterministic {
+            self.ensure_handoff()?;
+        }
         match self.phase() {
             // Line 5: a ~ π_φ1(·|s)
             Phase::Stochastic => {
@@ -294,6 +320,9 @@ impl Emtd3 {
         let (od, ad, b) = (self.obs_dim, self.act_dim, self.cfg.batch_size);
         let timestep = self.observed.saturating_sub(1); // the interaction just completed
         let phase = self.phase_at(timestep);
+        if phase == Phase::Deterministic {
+            self.ensure_handoff()?;
+        }
         let beta = self.temperature(timestep);
         let gamma = self.cfg.gamma;
         let update = self.updates;
@@ -626,6 +655,9 @@ pub struct Emtd3State {
     pub rng: ChaCha8Rng,
     /// `[observed, updates, stochastic actor updates, deterministic actor updates]`.
     pub counters: [u64; 4],
+    /// [`HandOff::InheritMean`] has happened.
+    #[serde(default)]
+    pub inherited: bool,
 }
 
 impl Checkpoint for Emtd3 {
@@ -646,6 +678,7 @@ impl Checkpoint for Emtd3 {
             beta_opt: self.beta_opt.clone(),
             rng: self.rng.clone(),
             counters: [self.observed, self.updates, self.stochastic_actor_updates, self.deterministic_actor_updates],
+            inherited: self.inherited,
         }
     }
 
@@ -691,6 +724,7 @@ impl Checkpoint for Emtd3 {
         fresh.rng = state.rng;
         [fresh.observed, fresh.updates, fresh.stochastic_actor_updates, fresh.deterministic_actor_updates] =
             state.counters;
+        fresh.inherited = state.inherited;
         *self = fresh;
         Ok(())
     }

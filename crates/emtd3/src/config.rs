@@ -56,6 +56,10 @@ pub enum HandOff {
     /// `μ_φ2` (and its target) also follow the critics during the warm-up, with the delayed
     /// TD3 actor step, without acting; at the hand-off it already points where the critics do.
     TrainDuringWarmup,
+    /// At the hand-off `μ_φ2` (and `μ_φ2'`) inherit the stochastic actor's mean: the hidden layers
+    /// and the mean rows of the output layer are copied, so `μ_φ2(s) = tanh(mean π_φ1(s))`
+    /// exactly — the deterministic phase starts where the warm-up's policy already was.
+    InheritMean,
 }
 
 /// Which network answers for the deterministic policy after the warm-up.

@@ -276,3 +276,24 @@ fn the_actor_learning_rate_follows_its_schedule() {
     }
     assert_eq!(state.optimisers[0].config().lr, Emtd3Config::tuned().critic_lr);
 }
+
+#[test]
+fn inherit_mean_hands_off_to_the_stochastic_actors_mean_exactly() {
+    let cfg = Emtd3Config { warmup_steps: 8, handoff: HandOff::InheritMean, ..small(Algorithm::Emtd3) };
+    let mut agent = Emtd3::new(cfg, 3, 3, 5).unwrap();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for _ in 0..8 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    // The warm-up's deterministic policy (tanh of π_φ1's mean), read from a checkpoint taken just before the hand-off.
+    let mut before = agent.clone();
+    let s = [0.3, -0.1, 0.7];
+    let mut warm = agent.checkpoint();
+    warm.counters[0] = 7; // still in the warm-up
+    before.restore(warm).unwrap();
+    let expected = before.act_vec(&s, ActMode::Deterministic).unwrap();
+    assert_eq!(agent.phase(), Phase::Deterministic);
+    let got = agent.act_vec(&s, ActMode::Deterministic).unwrap();
+    assert_eq!(got, expected);
+}
