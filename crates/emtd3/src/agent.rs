@@ -104,6 +104,18 @@ fn diverged(update: u64, what: impl Into<String>) -> Emtd3Error {
     Emtd3Error::Diverged { update, what: what.into() }
 }
 
+/// One gradient step of `net` on a loss already computed: a non-finite loss, or a non-finite
+/// gradient that Adam refuses, stops training with [`Emtd3Error::Diverged`] naming `what`.
+fn descend(update: u64, what: &str, loss: f64, net: &mut Mlp, opt: &mut Adam, grads: Option<&Gradients>) -> Result<()> {
+    if !loss.is_finite() {
+        return Err(diverged(update, format!("{what}: loss = {loss}")));
+    }
+    if let Some(g) = grads {
+        opt.step_mlp(net, g).map_err(|e| diverged(update, format!("{what}: {e}")))?;
+    }
+    Ok(())
+}
+
 /// Writes the rows `[s_b | a_b]` of a critic's input.
 fn stack(obs: &[f64], actions: &[f64], od: usize, ad: usize, out: &mut Vec<f64>) {
     let b = obs.len() / od.max(1);
@@ -394,14 +406,8 @@ impl Emtd3 {
         stack(&s.batch.observations, &s.batch.actions, od, ad, &mut s.sa);
         let (loss1, mean1) = self.critic_grad(0)?;
         let (loss2, mean2) = self.critic_grad(1)?;
-        if !(loss1.is_finite() && loss2.is_finite()) {
-            return Err(diverged(update, format!("critic losses = {loss1}, {loss2} (line 19)")));
-        }
-        let s = &mut self.s;
-        if let (Some(g1), Some(g2)) = (&s.g_q1, &s.g_q2) {
-            self.q1_opt.step_mlp(&mut self.q1, g1).map_err(|e| diverged(update, format!("critic 1 step: {e}")))?;
-            self.q2_opt.step_mlp(&mut self.q2, g2).map_err(|e| diverged(update, format!("critic 2 step: {e}")))?;
-        }
+        descend(update, "critic 1 (line 19)", loss1, &mut self.q1, &mut self.q1_opt, self.s.g_q1.as_ref())?;
+        descend(update, "critic 2 (line 19)", loss2, &mut self.q2, &mut self.q2_opt, self.s.g_q2.as_ref())?;
         let (critic_loss, q_mean) = ((loss1 + loss2) / 2.0, (mean1 + mean2) / 2.0);
 
         if let Some(sch) = self.cfg.actor_lr_schedule {
@@ -474,14 +480,7 @@ impl Emtd3 {
             *e = self.rng.sample(StandardNormal);
         }
         let loss = self.stochastic_actor_grad(beta)?;
-        if !loss.is_finite() {
-            return Err(diverged(update, format!("stochastic actor loss = {loss} (line 22)")));
-        }
-        if let Some(g) = &self.s.g_pi {
-            self.pi_opt
-                .step_mlp(&mut self.pi, g)
-                .map_err(|e| diverged(update, format!("stochastic actor step: {e}")))?;
-        }
+        descend(update, "stochastic actor (line 22)", loss, &mut self.pi, &mut self.pi_opt, self.s.g_pi.as_ref())?;
         self.stochastic_actor_updates += 1;
         let (ad, b) = (self.act_dim as f64, self.cfg.batch_size as f64);
         if let (Some(opt), Temperature::Auto { target_entropy, .. }) = (self.beta_opt.as_mut(), self.cfg.temperature) {
@@ -556,14 +555,7 @@ impl Emtd3 {
     /// Line 27: one step of μ_φ2 on −1/|B| Σ Q_θ1(s, μ_φ2(s)). Returns the actor loss.
     fn deterministic_actor_step(&mut self, update: u64) -> Result<f64> {
         let loss = self.deterministic_actor_grad()?;
-        if !loss.is_finite() {
-            return Err(diverged(update, format!("deterministic actor loss = {loss} (line 27)")));
-        }
-        if let Some(g) = &self.s.g_mu {
-            self.mu_opt
-                .step_mlp(&mut self.mu, g)
-                .map_err(|e| diverged(update, format!("deterministic actor step: {e}")))?;
-        }
+        descend(update, "deterministic actor (line 27)", loss, &mut self.mu, &mut self.mu_opt, self.s.g_mu.as_ref())?;
         self.deterministic_actor_updates += 1;
         Ok(loss)
     }
