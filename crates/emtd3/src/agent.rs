@@ -251,12 +251,8 @@ impl Emtd3 {
     /// The deterministic policy at `observation`: `tanh μ_φ1(s)` (the stochastic actor's mean)
     /// during the warm-up, `μ_φ2(s)` afterwards.
     pub fn deterministic_action(&mut self, observation: &[f64], action: &mut [f64]) -> Result<()> {
-        self.check_io(observation, action)?;
         let d = self.act_dim;
-        if self.phase() == Phase::Deterministic {
-            self.ensure_handoff()?;
-        }
-        match self.phase() {
+        match self.begin_act(observation, action)? {
             Phase::Stochastic => {
                 let out = self.pi.forward_row(observation, &mut self.s.ws_row)?;
                 for i in 0..d {
@@ -277,6 +273,16 @@ impl Emtd3 {
         Ok(())
     }
 
+    /// Checks an act call's inputs, performs a pending hand-off, and returns the acting phase.
+    fn begin_act(&mut self, observation: &[f64], action: &[f64]) -> Result<Phase> {
+        self.check_io(observation, action)?;
+        let phase = self.phase();
+        if phase == Phase::Deterministic {
+            self.ensure_handoff()?;
+        }
+        Ok(phase)
+    }
+
     fn check_io(&self, observation: &[f64], action: &[f64]) -> Result<()> {
         if observation.len() != self.obs_dim || action.len() != self.act_dim {
             return Err(RlError::Length {
@@ -295,12 +301,8 @@ impl Emtd3 {
     }
 
     fn explore(&mut self, observation: &[f64], action: &mut [f64]) -> Result<()> {
-        self.check_io(observation, action)?;
         let d = self.act_dim;
-        if self.phase() == Phase::Deterministic {
-            self.ensure_handoff()?;
-        }
-        match self.phase() {
+        match self.begin_act(observation, action)? {
             // Line 5: a ~ π_φ1(·|s)
             Phase::Stochastic => {
                 let s = &mut self.s;
