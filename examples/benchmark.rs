@@ -32,7 +32,8 @@ use emtd3_lab::{LabError, ensure_dir};
 use pid_plant::identify::{StepResponse, identify, model_for_rule};
 use pid_plant::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
 use pid_plant::{
-    AutotuneOptions, ClosedLoop, Gains, Plant, Trajectory, autotune, benchmark, best_of, search_loop, tuning::Rule,
+    AutotuneOptions, ClosedLoop, Gains, MeasurementNoise, Plant, Trajectory, autotune, benchmark, best_of, search_loop,
+    tuning::Rule,
 };
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -274,11 +275,11 @@ fn plant_row(seed: u64, p: &benchmark::BenchmarkPlant) -> Result<Row, LabError> 
     let mut autotune_noisy = BTreeMap::new();
     let mut autotune_relay_noisy = BTreeMap::new();
     for n in BUDGETS {
-        let r = autotune(&mut Noisy::around(&lp, scale, 2000 + seed)?, &b, &AutotuneOptions::new(bump, n))?;
+        let r = autotune(&mut with_noise(&lp, scale, 2000 + seed)?, &b, &AutotuneOptions::new(bump, n))?;
         autotune_noisy.insert(n.to_string(), ratio(r.best.gains, &mut lp, &mut traj));
         // The relay's hysteresis above the noise: four standard deviations.
         let relay = RelayOptions { hysteresis: 4.0 * scale, ..relay_options };
-        let r = autotune(&mut Noisy::around(&lp, scale, 3000 + seed)?, &b, &AutotuneOptions::relay(relay, n))?;
+        let r = autotune(&mut with_noise(&lp, scale, 3000 + seed)?, &b, &AutotuneOptions::relay(relay, n))?;
         autotune_relay_noisy.insert(n.to_string(), ratio(r.best.gains, &mut lp, &mut traj));
     }
     let mut identified_rules = BTreeMap::new();
@@ -308,39 +309,14 @@ fn plant_row(seed: u64, p: &benchmark::BenchmarkPlant) -> Result<Row, LabError> 
     })
 }
 
-/// A plant measured with Gaussian noise of standard deviation `sigma`, a new value every sample.
-#[derive(Clone)]
-struct Noisy {
-    inner: pid_plant::DiscretePlant,
+/// `lp` measured through [`MeasurementNoise`] of standard deviation `sigma`, seeded.
+fn with_noise(
+    lp: &ClosedLoop,
     sigma: f64,
-    rng: rand_chacha::ChaCha8Rng,
-    noise: f64,
-}
-
-impl Noisy {
-    /// `lp` with its plant measured with noise of standard deviation `sigma`, seeded.
-    fn around(lp: &ClosedLoop, sigma: f64, seed: u64) -> Result<ClosedLoop<Noisy>, LabError> {
-        let plant =
-            Noisy { inner: lp.plant().clone(), sigma, rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), noise: 0.0 };
-        Ok(ClosedLoop::new(plant, lp.actuator(), lp.options(), lp.setpoint().clone(), lp.horizon())?)
-    }
-}
-
-impl Plant for Noisy {
-    fn dt(&self) -> f64 {
-        self.inner.dt()
-    }
-    fn reset(&mut self) {
-        self.inner.reset();
-    }
-    fn output(&self) -> f64 {
-        self.inner.output() + self.noise
-    }
-    fn advance(&mut self, w: f64) {
-        self.inner.advance(w);
-        let z: f64 = rand_distr::StandardNormal.sample(&mut self.rng);
-        self.noise = self.sigma * z;
-    }
+    seed: u64,
+) -> Result<ClosedLoop<MeasurementNoise<pid_plant::DiscretePlant>>, LabError> {
+    let plant = MeasurementNoise::new(lp.plant().clone(), sigma, seed)?;
+    Ok(ClosedLoop::new(plant, lp.actuator(), lp.options(), lp.setpoint().clone(), lp.horizon())?)
 }
 
 fn figure(rows: &[Row], out: &std::path::Path) -> Result<(), LabError> {

@@ -97,6 +97,6 @@ pub use optimum::{
     Grid, MAX_GRID_POINTS, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch, find_optimum, nelder_mead,
 };
 pub use pid::{AntiWindup, DerivativeOn, IntegralSum, Pid, PidOptions};
-pub use plant::{Feedback, Plant};
+pub use plant::{Feedback, MeasurementNoise, Plant};
 pub use saturation::Saturation;
 pub use tf::{StateSpace, TransferFunction};

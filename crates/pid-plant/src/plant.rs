@@ -136,3 +136,76 @@ impl<P: Plant> Plant for &mut P {
         (**self).run(samples, feedback);
     }
 }
+
+/// A plant measured through a noisy sensor: its output plus Gaussian white noise of standard
+/// deviation `sigma`, a new draw from a seeded stream at every [`Plant::advance`] (the first
+/// sample of a new adapter is clean; a [`Plant::reset`] restarts the plant, not the sensor).
+///
+/// The loop sees the noise — in its error, its ISE, a bump or relay test — exactly as it would on
+/// a real process; [`Plant::linear`] is `None`, so batched runs go one by one.
+///
+/// ```
+/// use pid_plant::{paper, ClosedLoop, Gains, MeasurementNoise, Plant, Trajectory};
+/// let lp = paper::closed_loop()?;
+/// let noisy = MeasurementNoise::new(lp.plant().clone(), 0.05, 7)?;
+/// let mut nl = ClosedLoop::new(noisy, lp.actuator(), lp.options(), lp.setpoint().clone(), lp.horizon())?;
+/// let mut traj = Trajectory::with_capacity(nl.horizon());
+/// let g = Gains::new(2.8, 12.7, 5.3)?;
+/// let (a, b) = (nl.simulate(g, &mut traj)?, nl.simulate(g, &mut traj)?);
+/// assert_ne!(a, b);                                     // a new draw every run
+/// assert!(MeasurementNoise::new(lp.plant().clone(), -1.0, 7).is_err());
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct MeasurementNoise<P> {
+    inner: P,
+    sigma: f64,
+    rng: rand_chacha::ChaCha8Rng,
+    noise: f64,
+}
+
+impl<P: Plant> MeasurementNoise<P> {
+    /// `inner` measured with noise of standard deviation `sigma ≥ 0` (finite), seeded.
+    pub fn new(inner: P, sigma: f64, seed: u64) -> crate::Result<Self> {
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(crate::PlantError::InvalidParameter {
+                name: "sigma",
+                value: sigma,
+                expected: "finite and >= 0",
+            });
+        }
+        use rand::SeedableRng;
+        Ok(Self { inner, sigma, rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed), noise: 0.0 })
+    }
+
+    /// The plant behind the sensor.
+    pub fn inner(&self) -> &P {
+        &self.inner
+    }
+
+    /// The noise's standard deviation.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+}
+
+impl<P: Plant> Plant for MeasurementNoise<P> {
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+    fn output(&self) -> f64 {
+        self.inner.output() + self.noise
+    }
+    fn advance(&mut self, w: f64) {
+        use rand::RngExt as _;
+        self.inner.advance(w);
+        let z: f64 = self.rng.sample(rand_distr::StandardNormal);
+        self.noise = self.sigma * z;
+    }
+    fn direct_feedthrough(&self) -> bool {
+        self.inner.direct_feedthrough()
+    }
+}

@@ -199,3 +199,41 @@ fn autotune_gets_within_two_percent_in_ten_runs_and_reports_every_run() {
         Err(PlantError::InvalidParameter { name: "budget", .. })
     ));
 }
+
+#[test]
+fn measurement_noise_adds_white_noise_of_its_sigma_and_nothing_else() {
+    let g = TransferFunction::fopdt(2.0, 5.0, 1.0).unwrap();
+    let clean = DiscretePlant::new(&g, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    // σ = 0: the plant itself, sample for sample.
+    let (mut a, mut b) = (clean.clone(), MeasurementNoise::new(clean.clone(), 0.0, 3).unwrap());
+    for _ in 0..200 {
+        assert_eq!(a.output(), b.output());
+        a.advance(1.0);
+        b.advance(1.0);
+    }
+    // σ = 0.1: the differences from the clean output have mean 0 and standard deviation σ
+    // (20 000 draws: within 3 % and 0.005), and are uncorrelated from one sample to the next.
+    let (mut a, mut b) = (clean.clone(), MeasurementNoise::new(clean, 0.1, 3).unwrap());
+    a.advance(0.5);
+    b.advance(0.5);
+    let d: Vec<f64> = (0..20_000)
+        .map(|_| {
+            let e = b.output() - a.output();
+            a.advance(0.5);
+            b.advance(0.5);
+            e
+        })
+        .collect();
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let sd = (d.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let lag1 = d.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>() / (n * sd * sd);
+    assert!(mean.abs() < 0.005 && (sd / 0.1 - 1.0).abs() < 0.03 && lag1.abs() < 0.03, "{mean} {sd} {lag1}");
+    assert_eq!(b.sigma(), 0.1);
+    for bad in [-0.1, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            MeasurementNoise::new(b.inner().clone(), bad, 0),
+            Err(PlantError::InvalidParameter { name: "sigma", .. })
+        ));
+    }
+}
