@@ -40,6 +40,9 @@ pub enum Emtd3Error {
     /// A checkpoint that does not fit this agent.
     #[error("bad checkpoint: {0}")]
     BadCheckpoint(String),
+    /// A pretrained policy file that is not one this build can use.
+    #[error("bad pretrained policy: {0}")]
+    BadPolicy(String),
     /// From the plant and loop.
     #[error(transparent)]
     Plant(#[from] PlantError),

@@ -39,6 +39,7 @@ mod config;
 mod env;
 mod error;
 pub mod policy;
+pub mod pretrained;
 mod tune;
 
 pub use agent::{Counters, Emtd3, Emtd3State, LearnedTemperature, NetworkState, Phase};

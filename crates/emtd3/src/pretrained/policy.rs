@@ -1,0 +1,142 @@
+//! A trained policy as a file: validated when read, embedded in the crate.
+
+use nn_lite::{Activation, Mlp, MlpState, Workspace};
+use rl_core::BoxSpace;
+use serde::{Deserialize, Serialize};
+
+use super::env::FamilyEnvConfig;
+use crate::error::{Emtd3Error, Result};
+
+/// How a policy was trained (for the record; nothing reads it back).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingRecord {
+    /// `"emtd3"`, `"td3"` or `"sac"`.
+    pub algorithm: String,
+    /// The training seed.
+    pub seed: u64,
+    /// Interactions trained on.
+    pub interactions: u64,
+    /// Environments stepped in parallel.
+    pub envs: usize,
+}
+
+/// A deterministic policy `a = box(tanh μ(s))` trained over a family, with everything needed to
+/// use it: the observation's layout and the action's box ([`Features`]), the family and loop
+/// rule it was trained on, and how.
+///
+/// Read from JSON with [`PretrainedPolicy::from_json`], which checks the version, the network
+/// (finite, `observation_dim → … → 3`, identity output) against the features, before anything
+/// runs; [`PretrainedPolicy::embedded`] is the one this crate ships.
+///
+/// ```
+/// use emtd3::pretrained::PretrainedPolicy;
+/// let p = PretrainedPolicy::embedded()?;
+/// assert_eq!(p.version, PretrainedPolicy::VERSION);
+/// let obs = vec![0.5; p.env.features.observation_dim()];
+/// let a = p.act(&obs)?;                      // (ln Kp·K, ln τI/T63, τD/T63)
+/// assert!(p.env.features.action_space()?.contains(&a));
+/// assert!(PretrainedPolicy::from_json("{}").is_err());
+/// # Ok::<(), emtd3::Emtd3Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "PolicyRepr", into = "PolicyRepr")]
+pub struct PretrainedPolicy {
+    /// Format version ([`PretrainedPolicy::VERSION`]).
+    pub version: u32,
+    /// The training environment: family, loop rule, features, runs per episode.
+    pub env: FamilyEnvConfig,
+    /// How it was trained.
+    pub training: TrainingRecord,
+    /// The deterministic actor `μ` (pre-tanh outputs).
+    pub network: MlpState,
+    net: Mlp,
+    space: BoxSpace,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolicyRepr {
+    version: u32,
+    env: FamilyEnvConfig,
+    training: TrainingRecord,
+    network: MlpState,
+}
+
+impl TryFrom<PolicyRepr> for PretrainedPolicy {
+    type Error = Emtd3Error;
+    fn try_from(r: PolicyRepr) -> Result<Self> {
+        if r.version != PretrainedPolicy::VERSION {
+            return Err(bad(format!("version {} (this build reads {})", r.version, PretrainedPolicy::VERSION)));
+        }
+        Self::new(r.env, r.network, r.training)
+    }
+}
+
+impl From<PretrainedPolicy> for PolicyRepr {
+    fn from(p: PretrainedPolicy) -> Self {
+        PolicyRepr { version: p.version, env: p.env, training: p.training, network: p.network }
+    }
+}
+
+fn bad(m: String) -> Emtd3Error {
+    Emtd3Error::BadPolicy(m)
+}
+
+/// The policy this crate ships (`policies/sopdt-v1.json`).
+const EMBEDDED: &str = include_str!("../../policies/sopdt-v1.json");
+
+impl PretrainedPolicy {
+    /// The current format.
+    pub const VERSION: u32 = 1;
+
+    /// A policy from its parts, validated.
+    pub fn new(env: FamilyEnvConfig, network: MlpState, training: TrainingRecord) -> Result<Self> {
+        env.validate().map_err(|e| bad(format!("environment: {e}")))?;
+        let net = Mlp::from_state(network.clone()).map_err(|e| bad(format!("network: {e}")))?;
+        net.check_finite().map_err(|e| bad(format!("network: {e}")))?;
+        let od = env.features.observation_dim();
+        if net.input_dim() != od || net.output_dim() != 3 {
+            return Err(bad(format!(
+                "the network maps {} → {}, the features need {od} → 3",
+                net.input_dim(),
+                net.output_dim()
+            )));
+        }
+        if net.activations().1 != Activation::Identity {
+            return Err(bad("the network's output layer must be linear (tanh is applied after it)".into()));
+        }
+        let space = env.features.action_space()?;
+        Ok(Self { version: Self::VERSION, env, training, network, net, space })
+    }
+
+    /// Reads and validates a policy file's text.
+    pub fn from_json(text: &str) -> Result<Self> {
+        serde_json::from_str(text).map_err(|e| bad(format!("{e}")))
+    }
+
+    /// The policy embedded in this crate.
+    pub fn embedded() -> Result<Self> {
+        Self::from_json(EMBEDDED)
+    }
+
+    /// The action for `observation` (length `env.features.observation_dim()`), in the action
+    /// box's units.
+    pub fn act(&self, observation: &[f64]) -> Result<[f64; 3]> {
+        if let Some(i) = observation.iter().position(|v| !v.is_finite()) {
+            return Err(rl_core::RlError::NonFinite {
+                context: "pretrained observation",
+                index: i,
+                value: observation[i],
+            }
+            .into());
+        }
+        let mut ws = Workspace::default();
+        let out = self.net.forward_row(observation, &mut ws)?;
+        let unit = [out[0].tanh(), out[1].tanh(), out[2].tanh()];
+        let mut a = [0.0; 3];
+        self.space.from_unit(&unit, &mut a)?;
+        self.space.clamp(&mut a)?;
+        Ok(a)
+    }
+}

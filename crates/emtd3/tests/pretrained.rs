@@ -1,0 +1,280 @@
+//! The pretrained tuner: features, the family environment, training (determinism, checkpoints),
+//! the policy file, `pretrained::tune` and the embedded policy on plants it never saw.
+
+use emtd3::Emtd3Error;
+use emtd3::pretrained::*;
+use pid_plant::family::{BumpScales, Family, LoopRule, Member};
+use pid_plant::{
+    ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Grid, NelderMeadOptions, OptimumSearch,
+    PidOptions, PlantError, Profile, Saturation, TransferFunction, find_optimum,
+};
+use rand::SeedableRng;
+use rl_core::Env;
+
+fn member() -> Member {
+    Member::new(2.0, 30.0, 8.0, 6.0, 5.0).unwrap()
+}
+
+fn family_loop(m: &Member) -> (ClosedLoop, BumpScales) {
+    let test = m.bump_test().unwrap();
+    (LoopRule::default().closed_loop(m, &test).unwrap(), BumpScales::of(&test).unwrap())
+}
+
+/// A small, quick training configuration (updates start at once).
+fn small(interactions: u64, runs: usize) -> FamilyTrainingConfig {
+    let mut c = if runs == 1 {
+        FamilyTrainingConfig::one_run(interactions)
+    } else {
+        FamilyTrainingConfig::several_runs(interactions, runs)
+    };
+    c.envs = 4;
+    c.agent.batch_size = 8;
+    c.agent.hidden = vec![16, 16];
+    c
+}
+
+#[test]
+fn the_bump_block_is_the_normalised_step_response_averaged_over_windows() {
+    // K e^{−θs}/(τs + 1): y(t)/K = 1 − e^{−(t−θ)/τ} after θ. Window means by quadrature.
+    let m = Member::new(3.0, 12.0, 0.0, 4.0, 6.0).unwrap();
+    let (lp, scales) = family_loop(&m);
+    let test = m.bump_test().unwrap();
+    let f = Features::default();
+    let obs = FamilyEnv::first_observation(&f, &test, &scales, &lp).unwrap();
+    let t63 = 4.0 + 12.0; // θ + τ
+    assert!((scales.t63 / t63 - 1.0).abs() < 2e-3, "{}", scales.t63);
+    let y = |t: f64| if t <= 4.0 { 0.0 } else { 1.0 - (-(t - 4.0) / 12.0).exp() };
+    for j in 0..f.bump_points {
+        let (a, b) = (j as f64 * 4.0 * scales.t63 / 24.0, (j + 1) as f64 * 4.0 * scales.t63 / 24.0);
+        let mean = (0..1000).map(|i| y(a + (b - a) * (i as f64 + 0.5) / 1000.0)).sum::<f64>() / 1000.0;
+        assert!((obs[j] - mean).abs() < 0.01, "window {j}: {} vs {mean}", obs[j]);
+    }
+    assert!((obs[24] - (6f64.log10() - 1.0)).abs() < 1e-9, "the headroom: {}", obs[24]);
+}
+
+#[test]
+fn the_normalised_optimum_agrees_with_an_independent_grid_search() {
+    let m = member();
+    let (mut lp, scales) = family_loop(&m);
+    let f = Features::default();
+    let ours = normalised_optimum(&mut lp, &scales, &f, Effort::OPTIMUM).unwrap();
+    // pid-plant's search on a linear grid in seconds, over a box around the answer.
+    let g = ours.gains;
+    let b = GainBox::new([0.5 * g.kp(), 0.5 * g.ti(), 0.0], [2.0 * g.kp(), 2.0 * g.ti(), 2.0 * g.td() + 1.0]).unwrap();
+    let search = OptimumSearch { grid: Grid::Points(30_000), refine: Some(NelderMeadOptions::default()) };
+    let theirs = find_optimum(&lp, &b, &search).unwrap();
+    assert!((ours.ise / theirs.ise - 1.0).abs() < 1e-3, "{} vs {}", ours.ise, theirs.ise);
+    // The training reference is a coarser search: above the optimum, and near it.
+    let coarse = normalised_optimum(&mut lp, &scales, &f, Effort::REFERENCE).unwrap();
+    assert!(coarse.ise >= ours.ise * (1.0 - 1e-9) && coarse.ise < 1.1 * ours.ise, "{}", coarse.ise / ours.ise);
+    assert!(matches!(
+        normalised_optimum(&mut lp, &scales, &f, Effort { grid: [1, 8, 8], polish: 0 }),
+        Err(Emtd3Error::InvalidConfig { what: "effort grid", .. })
+    ));
+}
+
+#[test]
+fn an_episode_is_one_plant_and_its_return_is_minus_log_the_best_ratio() {
+    let cfg = FamilyEnvConfig {
+        runs_per_episode: 4,
+        features: Features::default().with_run_points(8),
+        ..FamilyEnvConfig::default()
+    };
+    let mut env = FamilyEnv::new(cfg).unwrap();
+    let obs = env.reset(11).unwrap();
+    assert_eq!(obs.len(), 25 + 2 * 8 + 8);
+    assert!(obs[25..].iter().all(|&v| v == 0.0), "no run yet");
+    // The same seed, the same plant.
+    let (m, _, reference) = env.current().unwrap();
+    let mut again = FamilyEnv::new(cfg).unwrap();
+    assert_eq!(again.reset(11).unwrap(), obs);
+    assert_eq!(again.current().unwrap().0, m);
+    let actions = [[1.0, 0.0, 0.2], [0.5, 0.3, 0.1], [2.0, -1.0, 0.5], [1.2, 0.1, 0.25]];
+    let (mut total, mut best) = (0.0, f64::INFINITY);
+    for (k, a) in actions.iter().enumerate() {
+        let step = env.step(a).unwrap();
+        total += step.reward;
+        best = best.min(step.info.ratio);
+        assert_eq!(step.info.best_ratio, best);
+        assert!((step.info.ratio - (step.info.ise / reference).min(100.0)).abs() < 1e-12);
+        assert_eq!(step.terminated, k == 3);
+        assert!(step.observation[25..].iter().any(|&v| v != 0.0), "the run block is filled");
+        assert!(k == 0 || step.reward >= 0.0, "later runs only gain when they improve the best");
+    }
+    assert!((total + best.ln()).abs() < 1e-12, "{total} vs {}", -best.ln());
+    // Several runs without a run block: refused by name.
+    let bad = FamilyEnvConfig { runs_per_episode: 3, ..FamilyEnvConfig::default() };
+    assert!(matches!(FamilyEnv::new(bad), Err(Emtd3Error::InvalidConfig { what: "features run_points", .. })));
+    assert!(FamilyEnv::new(FamilyEnvConfig::default()).unwrap().step(&[0.0; 3]).is_err(), "step before reset");
+}
+
+#[test]
+fn training_is_bit_identical_at_one_and_two_threads_and_across_a_checkpoint() {
+    let cfg = small(96, 1);
+    let train = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut t = FamilyTrainer::new(cfg.clone(), 5).unwrap();
+            t.run(96, |_| {}).unwrap();
+            t.policy().unwrap().network
+        })
+    };
+    let one = train(1);
+    assert_eq!(one, train(2));
+    let mut t = FamilyTrainer::new(cfg.clone(), 5).unwrap();
+    t.run(48, |_| {}).unwrap();
+    let text = serde_json::to_string(&t.checkpoint().unwrap()).unwrap();
+    let state: FamilyTrainerState = serde_json::from_str(&text).unwrap();
+    let mut resumed = FamilyTrainer::resume(state).unwrap();
+    resumed.run(48, |_| {}).unwrap();
+    assert_eq!(resumed.policy().unwrap().network, one, "resumed from a checkpoint: the same bits");
+    assert_ne!(FamilyTrainer::new(cfg, 6).unwrap().policy().unwrap().network, one, "another seed differs");
+}
+
+#[test]
+fn bad_training_settings_are_refused_by_name() {
+    let c = small(96, 1);
+    for (bad, what) in [
+        (FamilyTrainingConfig { envs: 0, ..c.clone() }, "envs"),
+        (FamilyTrainingConfig { interactions: 97, ..c.clone() }, "interactions"),
+        (FamilyTrainingConfig { interactions: 0, ..c.clone() }, "interactions"),
+    ] {
+        match FamilyTrainer::new(bad, 0) {
+            Err(Emtd3Error::InvalidConfig { what: w, .. }) => assert_eq!(w, what),
+            other => panic!("{what}: {other:?}"),
+        }
+    }
+    // Mid-episode checkpoints are refused.
+    let mut t = FamilyTrainer::new(small(96, 3), 0).unwrap();
+    t.run(4, |_| {}).unwrap();
+    assert!(matches!(t.checkpoint(), Err(Emtd3Error::BadCheckpoint(_))));
+}
+
+#[test]
+fn a_policy_file_is_validated_before_it_runs() {
+    let p = PretrainedPolicy::embedded().unwrap();
+    let text = serde_json::to_string(&p).unwrap();
+    assert_eq!(PretrainedPolicy::from_json(&text).unwrap(), p, "a round trip");
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut w = v.clone();
+        f(&mut w);
+        PretrainedPolicy::from_json(&w.to_string())
+    };
+    for (what, result) in [
+        ("version", edit(&|w| w["version"] = 99.into())),
+        ("an unknown field", edit(&|w| w["extra"] = 1.into())),
+        ("the input width", edit(&|w| w["env"]["features"]["bump_points"] = 12.into())),
+        ("a non-finite weight", edit(&|w| w["network"]["params"][0] = serde_json::Value::Null)),
+        ("a bad range", edit(&|w| w["env"]["features"]["kp"][0] = (-1.0).into())),
+    ] {
+        assert!(matches!(result, Err(Emtd3Error::BadPolicy(_))), "{what}: {result:?}");
+    }
+    v["training"]["seed"] = 7.into();
+    assert!(PretrainedPolicy::from_json(&v.to_string()).is_ok(), "the record is not checked");
+    assert!(p.act(&[0.0; 3]).is_err(), "a wrong-length observation");
+    let mut obs = vec![0.5; p.env.features.observation_dim()];
+    obs[3] = f64::NAN;
+    assert!(p.act(&obs).is_err());
+}
+
+#[test]
+fn tune_runs_exactly_its_budget_and_a_shorter_budget_is_a_prefix() {
+    let policy = PretrainedPolicy::embedded().unwrap();
+    let (lp, _) = family_loop(&member());
+    let long = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 10)).unwrap();
+    let short = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 3)).unwrap();
+    assert_eq!(long.experiments.len(), 10);
+    assert_eq!(short.experiments[..], long.experiments[..3]);
+    let one = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 1)).unwrap();
+    assert_eq!(one.experiments[..], long.experiments[..1]);
+    assert_eq!(one.best, one.experiments[0]);
+    assert_eq!(one.experiments[0].gains, policy.env.features.gains(&one.scales, one.proposal).unwrap());
+    assert!(long.best.ise <= long.experiments.iter().map(|e| e.ise).fold(f64::INFINITY, f64::min));
+    // The bump's size does not matter to a linear plant (only its sign and the limits).
+    let half = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(0.5, 1)).unwrap();
+    assert!((half.experiments[0].ise / one.experiments[0].ise - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn a_policy_that_sees_its_last_run_is_asked_again_after_each() {
+    let mut t = FamilyTrainer::new(small(48, 3), 2).unwrap();
+    t.run(48, |_| {}).unwrap();
+    let policy = t.policy().unwrap();
+    let (lp, _) = family_loop(&member());
+    let r = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 4)).unwrap();
+    assert_eq!(r.experiments.len(), 4);
+}
+
+#[test]
+fn tune_refuses_bad_options_and_plants_it_cannot_scale_by_name() {
+    let policy = PretrainedPolicy::embedded().unwrap();
+    let (lp, _) = family_loop(&member());
+    let name = |r: Result<PretrainedTune, Emtd3Error>| match r {
+        Err(Emtd3Error::Plant(PlantError::InvalidParameter { name, .. })) => name,
+        other => panic!("{other:?}"),
+    };
+    let o = PretrainedOptions::new(1.0, 5);
+    assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { budget: 0, ..o })), "budget");
+    assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { bump: f64::NAN, ..o })), "bump");
+    assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { simplex: [0.1, 0.0, 0.1], ..o })), "simplex");
+    assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { bump_samples: Some(1), ..o })), "bump_samples");
+    // Too short a bump test to settle.
+    assert_eq!(
+        name(tune(&mut lp.clone(), &policy, &PretrainedOptions { bump_samples: Some(30), ..o })),
+        "bump test drift"
+    );
+    // An integrating plant never settles.
+    let g = TransferFunction::new(&[0.2], &[5.0, 1.0, 0.0]).unwrap().with_dead_time(3.0).unwrap();
+    let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let mut int = ClosedLoop::new(
+        p,
+        Saturation::new(0.0, 5.0).unwrap(),
+        PidOptions::default(),
+        Profile::constant(1.0).unwrap(),
+        400,
+    )
+    .unwrap();
+    assert_eq!(name(tune(&mut int, &policy, &o)), "bump test drift");
+    // An actuator that cannot hold the setpoint.
+    let p = DiscretePlant::new(
+        &TransferFunction::fopdt(1.0, 10.0, 2.0).unwrap(),
+        0.5,
+        Discretisation::Zoh,
+        DelayRounding::Exact,
+    )
+    .unwrap();
+    let mut weak = ClosedLoop::new(
+        p,
+        Saturation::new(0.0, 0.8).unwrap(),
+        PidOptions::default(),
+        Profile::constant(1.0).unwrap(),
+        400,
+    )
+    .unwrap();
+    assert_eq!(name(tune(&mut weak, &policy, &PretrainedOptions::new(0.5, 3))), "headroom");
+}
+
+#[test]
+fn the_embedded_policy_tunes_unseen_family_plants_near_their_optimum() {
+    // Plants from a stream neither training nor docs/PRETRAINED.md's evaluation uses.
+    let policy = PretrainedPolicy::embedded().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x005E_ED0F_7E57);
+    let mut first = Vec::new();
+    let mut tenth = Vec::new();
+    for _ in 0..16 {
+        let m = Family::sopdt().sample(&mut rng).unwrap();
+        let (mut lp, scales) = family_loop(&m);
+        let opt = normalised_optimum(&mut lp, &scales, &policy.env.features, Effort::OPTIMUM).unwrap();
+        let r = tune(&mut lp, &policy, &PretrainedOptions::new(1.0, 10)).unwrap();
+        first.push(r.experiments[0].ise / opt.ise);
+        tenth.push(r.best.ise / opt.ise);
+    }
+    first.sort_by(f64::total_cmp);
+    tenth.sort_by(f64::total_cmp);
+    let (m1, m10) = (first[8], tenth[8]);
+    // The targets for the median (docs/PRETRAINED.md: 1.011 and 1.005 over 200 plants).
+    assert!(m1 < 1.05, "median after one run {m1}");
+    assert!(m10 < 1.02 && m10 <= m1, "median after ten runs {m10}");
+    assert!(first.iter().all(|r| r.is_finite() && *r >= 0.999), "{first:?}");
+}
