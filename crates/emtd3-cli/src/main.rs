@@ -4,6 +4,7 @@
 //! emtd3 rules    --tf "0.3/(25s^2+10s+1)" --delay 10
 //! emtd3 optimum  --tf "(1-0.5s)/(s+1)^3" --dt 0.1 --samples 300 --json
 //! emtd3 tune     --tf "1/(s+1)^4" --method autotune --budget 10
+//! emtd3 tune     --tf "2/((30s+1)(8s+1))" --delay 6 --method pretrained --budget 3
 //! emtd3 identify --step-data bump.csv
 //! emtd3 identify --tf "1/(s+1)^4" --relay --json
 //! emtd3 tune     --tf "1/(s(1+s))" --delay 1 --dt 0.05 --samples 800 --method autotune --start relay
@@ -156,6 +157,8 @@ enum StartWith {
 #[derive(Clone, Copy, ValueEnum)]
 enum Method {
     Autotune,
+    /// The policy pretrained over a plant family (a bump test, then `--budget` runs).
+    Pretrained,
     Emtd3,
     Td3,
     Sac,
@@ -773,6 +776,17 @@ fn tune(
                 }
             };
             ("autotune", result.best.gains, result.best.ise, result.experiments.len())
+        }
+        Method::Pretrained => {
+            let policy =
+                emtd3::pretrained::PretrainedPolicy::embedded().or_else(|e| fail("--method", "pretrained", e))?;
+            let bump = 0.1 * (lp.actuator().max() - lp.actuator().min());
+            let o = emtd3::pretrained::PretrainedOptions::new(bump, n);
+            let result = emtd3::pretrained::tune(&mut lp, &policy, &o).or_else(|e| {
+                let hint = "the policy needs a plant that settles after a bump; --method autotune does not";
+                fail("--method", "pretrained", format!("{e} ({hint})"))
+            })?;
+            ("pretrained", result.best.gains, result.best.ise, result.experiments.len())
         }
         Method::Emtd3 | Method::Td3 | Method::Sac => {
             let mut cfg = TuneConfig { interactions: budget, ..TuneConfig::tuned_for_paper_loop() };

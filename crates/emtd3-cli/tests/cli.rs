@@ -55,7 +55,9 @@ fn optimum_rules_and_step_print_their_schemas() {
 
 #[test]
 fn tune_runs_every_method_within_its_budget() {
-    for (method, budget) in [("autotune", "5"), ("nelder-mead", "15"), ("random", "15"), ("emtd3", "100")] {
+    for (method, budget) in
+        [("autotune", "5"), ("pretrained", "3"), ("nelder-mead", "15"), ("random", "15"), ("emtd3", "100")]
+    {
         let v = json(&with("tune", &["--method", method, "--budget", budget, "--box", "15,15,10", "--json"]));
         for key in ["method", "kp", "ti", "td", "ise", "runs", "seconds"] {
             assert!(v.get(key).is_some(), "{method} lacks {key}");
@@ -96,7 +98,9 @@ fn identify_and_rules_work_from_a_recorded_bump_test() {
 
 #[test]
 fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
-    let cases: [(&[&str], &str); 22] = [
+    let cases: [(&[&str], &str); 23] = [
+        // The pretrained policy needs a plant that settles after a bump.
+        (&["tune", "--tf", "1/(s(5s+1))", "--delay", "3", "--dt", "0.5", "--method", "pretrained"], "--method"),
         (&["identify", "--tf", "1/(s+1)^3", "--hysteresis", "0.1"], "--hysteresis"),
         (&["tune", "--tf", "1/(s+1)^3", "--relay-bias", "1"], "--relay-bias"),
         (
