@@ -15,18 +15,22 @@
 //! * `pretrained` — `emtd3::pretrained::tune` with the embedded policy (or `--policy`);
 //! * `best_rule` — the best of every classical rule on the models identified from the same
 //!   bump test (picked after running each: an oracle choice, in the rules' favour);
-//! * `autotune` — `pid_plant::autotune` from the same bump test, box `[0, 100/K̂] × [0.1, 20]
-//!   T̂₆₃ × [0, 2] T̂₆₃` (the policy's box);
+//! * `autotune` — `pid_plant::autotune` from the same bump test, box `[0, 20/K̂] × [0, 10 T̂₆₃] ×
+//!   [0, 2 T̂₆₃]` (wide enough for every optimum of the family);
 //! * `nelder_mead` — Nelder–Mead in the policy's coordinates from the box's centre, with the
 //!   pretrained refinement's simplex;
-//! * `emtd3_1000` — EMTD3 from scratch (the preset tuned on the paper's loop, 1000 runs) on the
-//!   first `--emtd3-plants` (default 50) plants.
+//! * `emtd3_1000` — EMTD3 from scratch (the preset tuned on the paper's loop, 1000 runs, the same
+//!   box) on the first `--emtd3-plants` (default 50) plants.
+//!
+//! Every experiment's bump is half the actuator's top; with noise (`held_out_noisy`) every
+//! measurement carries Gaussian noise of 1 % of the bump test's settled change.
 //!
 //! **Batch**: the same on `pid_plant::benchmark::batch()` with each plant's own loop and optimum.
 //! Writes `pretrained_ratios.{svg,png}` (median and p90 against runs) into `--out`.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::time::Instant;
 
 use emtd3::pretrained::{
     Effort, Features, PretrainedOptions, PretrainedPolicy, normalised_optimum, tune as pretrained_tune,
@@ -54,11 +58,16 @@ struct PlantRow {
     optimum_ise: f64,
     /// `null` where the method could not run (the error is in `errors`).
     pretrained: Option<[f64; 3]>,
+    /// Bump-test features outside the policy's training range (`PretrainedTune::outside_family`).
+    outside_family: Option<usize>,
     best_rule: Option<f64>,
     best_rule_name: Option<String>,
     autotune: Option<[f64; 3]>,
     nelder_mead: Option<[f64; 3]>,
     emtd3_1000: Option<f64>,
+    /// Wall-clock seconds of the `pretrained::tune` and `autotune` calls (10 runs each,
+    /// bump test included; measured while other plants run on the other core).
+    seconds: BTreeMap<String, f64>,
     errors: BTreeMap<String, String>,
 }
 
@@ -70,6 +79,8 @@ struct Table {
     nelder_mead: BTreeMap<String, Summary>,
     best_rule: Option<Summary>,
     emtd3_1000: Option<Summary>,
+    /// Median wall-clock seconds of a 10-run `pretrained::tune` and `autotune`.
+    seconds: BTreeMap<String, f64>,
     /// Fraction of plants where the pretrained tuner's first run beats the best rule.
     beats_best_rule_after_1: f64,
     plants: usize,
@@ -132,8 +143,8 @@ struct Setting<'a> {
     bump: f64,
     /// Measurement noise (standard deviation) in every experiment, or none.
     sigma: f64,
-    /// The box of autotune and EMTD3 (`None`: the policy's box in seconds, from the bump test).
-    gain_box: Option<GainBox>,
+    /// The box of autotune and EMTD3.
+    gain_box: GainBox,
     run_emtd3: bool,
     seed: u64,
 }
@@ -144,11 +155,13 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
         name,
         optimum_ise: s.optimum,
         pretrained: None,
+        outside_family: None,
         best_rule: None,
         best_rule_name: None,
         autotune: None,
         nelder_mead: None,
         emtd3_1000: None,
+        seconds: BTreeMap::new(),
         errors: BTreeMap::new(),
     };
     let budget = *RUNS.last().unwrap_or(&10);
@@ -164,8 +177,14 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
         )?)
     };
     let opts = PretrainedOptions::new(s.bump, budget);
-    match pretrained_tune(&mut sensor(1)?, policy, &opts) {
-        Ok(r) => row.pretrained = Some(at_runs(&r.experiments, s.clean, s.optimum)),
+    let (mut lp, clock) = (sensor(1)?, Instant::now());
+    let result = pretrained_tune(&mut lp, policy, &opts);
+    row.seconds.insert("pretrained".into(), clock.elapsed().as_secs_f64());
+    match result {
+        Ok(r) => {
+            row.pretrained = Some(at_runs(&r.experiments, s.clean, s.optimum));
+            row.outside_family = Some(r.outside_family.len());
+        }
         Err(e) => {
             row.errors.insert("pretrained".into(), err(e));
         }
@@ -198,13 +217,13 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
         }
     };
     let features = policy.env.features;
-    let b = match s.gain_box {
-        Some(b) => b,
-        None => policy_box(&features, &scales)?,
-    };
+    let b = s.gain_box;
     let mut at = AutotuneOptions::new(s.bump, budget);
     at.model_grid_points = 20_000;
-    match autotune(&mut sensor(3)?, &b, &at) {
+    let (mut lp, clock) = (sensor(3)?, Instant::now());
+    let result = autotune(&mut lp, &b, &at);
+    row.seconds.insert("autotune".into(), clock.elapsed().as_secs_f64());
+    match result {
         Ok(a) => row.autotune = Some(at_runs(&a.experiments, s.clean, s.optimum)),
         Err(e) => {
             row.errors.insert("autotune".into(), err(e));
@@ -225,11 +244,6 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
         }
     }
     Ok(row)
-}
-
-/// The policy's box in seconds: `Kp ∈ [0, kp₁/K̂]`, `τI ∈ [ti₀, ti₁] T̂₆₃`, `τD ∈ [td₀, td₁] T̂₆₃`.
-fn policy_box(f: &Features, s: &BumpScales) -> Result<GainBox, pid_plant::PlantError> {
-    GainBox::new([0.0, f.ti[0] * s.t63, f.td[0] * s.t63], [f.kp[1] / s.gain, f.ti[1] * s.t63, f.td[1] * s.t63])
 }
 
 /// Nelder–Mead in the policy's coordinates from the centre of its box, `budget` runs.
@@ -291,6 +305,13 @@ fn table(rows: &[PlantRow]) -> Table {
         nelder_mead: summaries(rows, |r| r.nelder_mead),
         best_rule: Summary::of(&best),
         emtd3_1000: Summary::of(&emtd3),
+        seconds: ["pretrained", "autotune"]
+            .iter()
+            .filter_map(|m| {
+                let v: Vec<f64> = rows.iter().filter_map(|r| r.seconds.get(*m).copied()).collect();
+                Some((m.to_string(), emtd3_lab::stats::quantile(&v, 0.5)?))
+            })
+            .collect(),
         beats_best_rule_after_1: both.iter().filter(|(p, b)| p < b).count() as f64 / both.len().max(1) as f64,
         plants: rows.len(),
     }
@@ -346,12 +367,15 @@ fn run() -> Result<(), LabError> {
                     "K={:.3} tau1={:.3} tau2={:.3} theta={:.3} h={:.2}",
                     m.gain, m.tau1, m.tau2, m.theta, m.headroom
                 );
+                // A bump of half the actuator's top; noise a fraction of the change it makes.
+                let bump = 0.5 * lp.actuator().max();
+                let gain_box = GainBox::new([0.0; 3], [20.0 / scales.gain, 10.0 * scales.t63, 2.0 * scales.t63])?;
                 let setting = Setting {
                     clean: &lp,
                     optimum: opt.ise,
-                    bump: 1.0,
-                    sigma: sigma_fraction * m.gain,
-                    gain_box: None,
+                    bump,
+                    sigma: sigma_fraction * m.gain * bump,
+                    gain_box,
                     run_emtd3: k < emtd3_plants,
                     seed: k as u64,
                 };
@@ -375,7 +399,7 @@ fn run() -> Result<(), LabError> {
                 optimum: opt.ise,
                 bump: 0.5 * lp.actuator().max(),
                 sigma: 0.0,
-                gain_box: Some(b),
+                gain_box: b,
                 run_emtd3: true,
                 seed: k as u64,
             };

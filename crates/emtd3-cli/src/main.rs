@@ -786,6 +786,13 @@ fn tune(
                 let hint = "the policy needs a plant that settles after a bump; --method autotune does not";
                 fail("--method", "pretrained", format!("{e} ({hint})"))
             })?;
+            if !result.outside_family.is_empty() {
+                eprintln!(
+                    "warning: the bump test is unlike the policy's training plants ({} of its features outside their range): \
+                     its gains are an extrapolation; compare with --method autotune",
+                    result.outside_family.len()
+                );
+            }
             ("pretrained", result.best.gains, result.best.ise, result.experiments.len())
         }
         Method::Emtd3 | Method::Td3 | Method::Sac => {

@@ -207,6 +207,23 @@ fn a_policy_that_sees_its_last_run_is_asked_again_after_each() {
 }
 
 #[test]
+fn a_bump_test_unlike_the_familys_is_reported() {
+    let policy = PretrainedPolicy::embedded().unwrap();
+    let (lp, _) = family_loop(&member());
+    assert!(tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 1)).unwrap().outside_family.is_empty());
+    // e^{−s}/(0.1s + 1): a dead time ten times the lag, five times the family's longest.
+    let g = TransferFunction::fopdt(1.0, 0.1, 1.0).unwrap();
+    let p = DiscretePlant::new(&g, 0.025, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let sat = Saturation::new(0.0, 10.0).unwrap();
+    let mut far = ClosedLoop::new(p, sat, PidOptions::default(), Profile::constant(1.0).unwrap(), 880).unwrap();
+    let r = tune(&mut far, &policy, &PretrainedOptions::new(1.0, 1)).unwrap();
+    assert!(!r.outside_family.is_empty());
+    for o in &r.outside_family {
+        assert!(o.value < o.range[0] - 0.02 || o.value > o.range[1] + 0.02, "{o:?}");
+    }
+}
+
+#[test]
 fn tune_refuses_bad_options_and_plants_it_cannot_scale_by_name() {
     let policy = PretrainedPolicy::embedded().unwrap();
     let (lp, _) = family_loop(&member());

@@ -36,6 +36,6 @@ mod tune;
 
 pub use env::{Effort, FamilyEnv, FamilyEnvConfig, FamilyInfo, NormalisedOptimum, normalised_optimum};
 pub use features::{Features, MAX_POINTS};
-pub use policy::{PretrainedPolicy, TrainingRecord};
+pub use policy::{ENVELOPE_MEMBERS, PretrainedPolicy, TrainingRecord};
 pub use train::{FamilyProgress, FamilyTrainer, FamilyTrainerState, FamilyTrainingConfig, episode_seed};
-pub use tune::{PretrainedOptions, PretrainedTune, tune};
+pub use tune::{OutsideFamily, PretrainedOptions, PretrainedTune, tune};

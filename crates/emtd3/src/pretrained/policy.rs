@@ -39,7 +39,7 @@ pub struct TrainingRecord {
 /// assert!(PretrainedPolicy::from_json("{}").is_err());
 /// # Ok::<(), emtd3::Emtd3Error>(())
 /// ```
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(try_from = "PolicyRepr", into = "PolicyRepr")]
 pub struct PretrainedPolicy {
     /// Format version ([`PretrainedPolicy::VERSION`]).
@@ -52,6 +52,19 @@ pub struct PretrainedPolicy {
     pub network: MlpState,
     net: Mlp,
     space: BoxSpace,
+    /// [`PretrainedPolicy::envelope`] over [`ENVELOPE_MEMBERS`], computed on first use.
+    envelope: std::sync::OnceLock<Vec<[f64; 2]>>,
+}
+
+/// Family members behind [`PretrainedPolicy::training_envelope`].
+pub const ENVELOPE_MEMBERS: usize = 2000;
+
+impl PartialEq for PretrainedPolicy {
+    /// The same file: version, environment, record and network (the cached envelope follows).
+    fn eq(&self, other: &Self) -> bool {
+        (self.version, &self.env, &self.training, &self.network)
+            == (other.version, &other.env, &other.training, &other.network)
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -107,7 +120,7 @@ impl PretrainedPolicy {
             return Err(bad("the network's output layer must be linear (tanh is applied after it)".into()));
         }
         let space = env.features.action_space()?;
-        Ok(Self { version: Self::VERSION, env, training, network, net, space })
+        Ok(Self { version: Self::VERSION, env, training, network, net, space, envelope: Default::default() })
     }
 
     /// Reads and validates a policy file's text.
@@ -118,6 +131,47 @@ impl PretrainedPolicy {
     /// The policy embedded in this crate.
     pub fn embedded() -> Result<Self> {
         Self::from_json(EMBEDDED)
+    }
+
+    /// The range of each bump-test feature (and the headroom) over `members` plants drawn from the
+    /// training family with a fixed seed: what "a bump test like those the policy was trained
+    /// on" means ([`super::tune`] reports the features of a test that fall outside it).
+    ///
+    /// ```
+    /// let p = emtd3::pretrained::PretrainedPolicy::embedded()?;
+    /// let e = p.envelope(200)?;
+    /// assert_eq!(e.len(), p.env.features.bump_points + 1);
+    /// assert!(e.iter().all(|[lo, hi]| lo <= hi));
+    /// # Ok::<(), emtd3::Emtd3Error>(())
+    /// ```
+    pub fn envelope(&self, members: usize) -> Result<Vec<[f64; 2]>> {
+        use pid_plant::family::BumpScales;
+        use rand::SeedableRng;
+        let f = self.env.features;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xE4E1_0BE5);
+        let mut range = vec![[f64::INFINITY, f64::NEG_INFINITY]; f.bump_points + 1];
+        let mut block = vec![0.0; f.bump_points + 1];
+        for _ in 0..members.max(1) {
+            let m = self.env.family.sample(&mut rng)?;
+            let test = m.bump_test()?;
+            f.bump_block(&test, &BumpScales::of(&test)?, m.headroom, &mut block)?;
+            for (r, v) in range.iter_mut().zip(&block) {
+                *r = [r[0].min(*v), r[1].max(*v)];
+            }
+        }
+        // The headroom's range is the family's, not the sample's.
+        let h = self.env.family.headroom;
+        range[f.bump_points] = [h[0].log10() - 1.0, h[1].log10() - 1.0];
+        Ok(range)
+    }
+
+    /// [`PretrainedPolicy::envelope`] over [`ENVELOPE_MEMBERS`] members, computed once per policy.
+    pub fn training_envelope(&self) -> Result<&[[f64; 2]]> {
+        if let Some(e) = self.envelope.get() {
+            return Ok(e);
+        }
+        let e = self.envelope(ENVELOPE_MEMBERS)?;
+        Ok(self.envelope.get_or_init(|| e))
     }
 
     /// The action for `observation` (length `env.features.observation_dim()`), in the action

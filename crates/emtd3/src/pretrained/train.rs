@@ -151,13 +151,15 @@ pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
 ///
 /// ```
 /// use emtd3::pretrained::{FamilyTrainer, FamilyTrainingConfig};
-/// let cfg = FamilyTrainingConfig { envs: 4, ..FamilyTrainingConfig::one_run(64) };
-/// let mut t = FamilyTrainer::new(cfg.clone(), 1)?;
-/// t.run(32, |_| {})?;
+/// let mut cfg = FamilyTrainingConfig { envs: 4, ..FamilyTrainingConfig::one_run(96) };
+/// (cfg.agent.batch_size, cfg.agent.hidden) = (8, vec![16, 16]);      // updates from the start
+/// let mut t = FamilyTrainer::new(cfg, 1)?;
+/// t.run(48, |_| {})?;
 /// let state = t.checkpoint()?;
-/// t.run(32, |_| {})?;
+/// t.run(48, |_| {})?;
 /// let mut resumed = FamilyTrainer::resume(state)?;
-/// resumed.run(32, |_| {})?;
+/// resumed.run(48, |_| {})?;
+/// assert_eq!((t.interactions(), resumed.interactions()), (96, 96));
 /// assert_eq!(resumed.policy()?.network, t.policy()?.network); // bit-identical
 /// # Ok::<(), emtd3::Emtd3Error>(())
 /// ```

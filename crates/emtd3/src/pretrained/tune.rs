@@ -55,7 +55,27 @@ pub struct PretrainedTune {
     pub experiments: Vec<Experiment>,
     /// The best of them.
     pub best: Experiment,
+    /// The bump-test features outside the range the policy was trained on
+    /// ([`PretrainedPolicy::training_envelope`], widened by 0.02): empty for a
+    /// plant like the family's; otherwise the proposal is an extrapolation — check it, or use
+    /// `pid_plant::autotune`.
+    pub outside_family: Vec<OutsideFamily>,
 }
+
+/// A bump-test feature outside the policy's training range.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OutsideFamily {
+    /// The feature's index in the observation ([`super::Features`]: the bump windows, then the
+    /// headroom).
+    pub feature: usize,
+    /// Its value on this plant.
+    pub value: f64,
+    /// The training range.
+    pub range: [f64; 2],
+}
+
+/// How far past the training range a feature may go before it is reported.
+const ENVELOPE_MARGIN: f64 = 0.02;
 
 /// Tunes `lp` with a pretrained policy, without a model of its plant.
 ///
@@ -119,8 +139,16 @@ pub fn tune<P: Plant>(
     let features = policy.env.features;
     let headroom = headroom(lp, &scales)?;
     let mut obs = FamilyEnv::first_observation(&features, &bump_test, &scales, lp)?;
-    // 2. The proposal.
+    // 2. The proposal, and whether the policy has seen a bump test like this one.
     let proposal = policy.act(&obs)?;
+    let outside_family = policy
+        .training_envelope()?
+        .iter()
+        .zip(&obs)
+        .enumerate()
+        .filter(|(_, (r, v))| **v < r[0] - ENVELOPE_MARGIN || **v > r[1] + ENVELOPE_MARGIN)
+        .map(|(feature, (range, &value))| OutsideFamily { feature, value, range: *range })
+        .collect();
     let mut traj = Trajectory::with_capacity(lp.horizon());
     let mut experiments = Vec::with_capacity(options.budget.min(1 << 16));
     let run = |lp: &mut ClosedLoop<P>, a: [f64; 3], traj: &mut Trajectory, experiments: &mut Vec<Experiment>| {
@@ -179,5 +207,5 @@ pub fn tune<P: Plant>(
         }
     }
     let best = best_of(&experiments)?;
-    Ok(PretrainedTune { bump_test, scales, headroom, proposal, experiments, best })
+    Ok(PretrainedTune { bump_test, scales, headroom, proposal, experiments, best, outside_family })
 }
