@@ -26,7 +26,8 @@
 //! measurement carries Gaussian noise of 1 % of the bump test's settled change.
 //!
 //! **Batch**: the same on `pid_plant::benchmark::batch()` with each plant's own loop and optimum.
-//! Writes `pretrained_ratios.{svg,png}` (median and p90 against runs) into `--out`.
+//! Writes `pretrained_ratios.{svg,png}` (median and p90 against runs; the distribution over plants
+//! after one run) into `--out`.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -36,7 +37,7 @@ use emtd3::pretrained::{
     Effort, Features, PretrainedOptions, PretrainedPolicy, normalised_optimum, tune as pretrained_tune,
 };
 use emtd3::{TuneConfig, tune};
-use emtd3_lab::plot::{Axes, Series, line_chart};
+use emtd3_lab::plot::{Axes, Series};
 use emtd3_lab::stats::Summary;
 use emtd3_lab::{LabError, ensure_dir};
 use pid_plant::family::{BumpScales, Family, LoopRule, Member};
@@ -216,7 +217,7 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
             return Ok(row);
         }
     };
-    let features = policy.env.features;
+    let features = policy.env().features;
     let b = s.gain_box;
     let mut at = AutotuneOptions::new(s.bump, budget);
     at.model_grid_points = 20_000;
@@ -258,7 +259,7 @@ fn nelder_mead_from_centre<P: Plant>(
     let (lo, hi) = (space.low(), space.high());
     let centre: Vec<f64> = (0..3).map(|i| 0.5 * (lo[i] + hi[i])).collect();
     let (mut traj, mut runs) = (Trajectory::with_capacity(lp.horizon()), Vec::new());
-    let nm = NelderMeadOptions { max_evaluations: budget, f_tol: 0.0, x_tol: 0.0 };
+    let nm = NelderMeadOptions { max_evaluations: budget, f_tol: -1.0, x_tol: -1.0 };
     nelder_mead(
         |x| {
             if runs.len() >= budget {
@@ -297,8 +298,8 @@ fn summaries(rows: &[PlantRow], pick: impl Fn(&PlantRow) -> Option<[f64; 3]>) ->
 fn table(rows: &[PlantRow]) -> Table {
     let best: Vec<f64> = rows.iter().filter_map(|r| r.best_rule).collect();
     let emtd3: Vec<f64> = rows.iter().filter_map(|r| r.emtd3_1000).collect();
-    let both: Vec<(f64, f64)> =
-        rows.iter().filter_map(|r| Some((r.pretrained?[0], r.best_rule.unwrap_or(f64::INFINITY)))).collect();
+    // Only plants where both ran.
+    let both: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((r.pretrained?[0], r.best_rule?))).collect();
     Table {
         pretrained: summaries(rows, |r| r.pretrained),
         autotune: summaries(rows, |r| r.autotune),
@@ -362,7 +363,7 @@ fn run() -> Result<(), LabError> {
                 let scales = BumpScales::of(&test)?;
                 let mut lp = LoopRule::default().closed_loop(m, &test)?;
                 let opt =
-                    normalised_optimum(&mut lp, &scales, &policy.env.features, Effort::OPTIMUM).map_err(tune_err)?;
+                    normalised_optimum(&mut lp, &scales, &policy.env().features, Effort::OPTIMUM).map_err(tune_err)?;
                 let name = format!(
                     "K={:.3} tau1={:.3} tau2={:.3} theta={:.3} h={:.2}",
                     m.gain, m.tau1, m.tau2, m.theta, m.headroom
@@ -409,12 +410,15 @@ fn run() -> Result<(), LabError> {
         })
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
-    figure(&held_out, &out)?;
+    figure(&held_out, &held_out_noisy, &out)?;
     let report = Report {
         machine: emtd3_lab::machine(),
         policy: format!(
             "{} · seed {} · {} interactions · {} environments",
-            policy.training.algorithm, policy.training.seed, policy.training.interactions, policy.training.envs
+            policy.training().algorithm,
+            policy.training().seed,
+            policy.training().interactions,
+            policy.training().envs
         ),
         held_out: summaries(&held_out, |r| r.pretrained),
         held_out_noisy: summaries(&held_out_noisy, |r| r.pretrained),
@@ -461,21 +465,44 @@ fn run() -> Result<(), LabError> {
     Ok(())
 }
 
-fn figure(rows: &[PlantRow], out: &std::path::Path) -> Result<(), LabError> {
+fn figure(clean: &[PlantRow], noisy: &[PlantRow], out: &std::path::Path) -> Result<(), LabError> {
     ensure_dir(out)?;
+    // Left: the excess ratio against runs (log scale; below 10⁻⁴ drawn at 10⁻⁴).
+    let excess = |v: f64| (v - 1.0).max(1e-4);
     let mut series = Vec::new();
     type Pick = fn(&PlantRow) -> Option<[f64; 3]>;
-    let methods: [(&str, Pick); 3] =
-        [("pretrained", |r| r.pretrained), ("autotune", |r| r.autotune), ("nelder_mead", |r| r.nelder_mead)];
-    for (c, (name, pick)) in methods.iter().enumerate() {
+    let methods: [(&str, Pick, &[PlantRow], usize); 4] = [
+        ("pretrained", |r| r.pretrained, clean, 0),
+        ("pretrained, 1 % noise", |r| r.pretrained, noisy, 1),
+        ("autotune", |r| r.autotune, clean, 2),
+        ("autotune, 1 % noise", |r| r.autotune, noisy, 3),
+    ];
+    for (name, pick, rows, c) in methods {
         let s = summaries(rows, pick);
         let pts = |f: fn(&Summary) -> f64| -> Vec<(f64, f64)> {
-            RUNS.iter().filter_map(|n| s.get(&n.to_string()).map(|v| (*n as f64, f(v)))).collect()
+            RUNS.iter().filter_map(|n| s.get(&n.to_string()).map(|v| (*n as f64, excess(f(v))))).collect()
         };
-        series.push(Series::line(format!("{name} median"), pts(|v| v.median), c));
-        series.push(Series::dots(format!("{name} p90"), pts(|v| v.p90), c));
+        series.push(Series::line(format!("{name}: median"), pts(|v| v.median), c));
+        series.push(Series::dots(format!("{name}: p90"), pts(|v| v.p90), c));
     }
-    let mut axes = Axes::new("held-out SOPDT plants", "closed-loop runs after the bump test", "ISE / ISE optimum");
-    axes.log_y = true;
-    line_chart(&out.join("pretrained_ratios"), &axes, &series)
+    let rule: Vec<f64> = clean.iter().filter_map(|r| r.best_rule).collect();
+    if let Some(s) = Summary::of(&rule) {
+        series.push(Series::line("best rule: median", vec![(1.0, excess(s.median)), (10.0, excess(s.median))], 4));
+    }
+    let mut runs = Axes::new("held-out plants", "closed-loop runs after the bump test", "ISE / ISE optimum − 1");
+    runs.log_y = true;
+    // Right: the distribution over plants after one run (each method's ratios sorted).
+    let sorted = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len().max(1) as f64;
+        v.iter().enumerate().map(|(k, x)| ((k + 1) as f64 / n, excess(*x))).collect::<Vec<_>>()
+    };
+    let first: Vec<f64> = clean.iter().filter_map(|r| r.pretrained.map(|x| x[0])).collect();
+    let dist = vec![
+        Series::line("pretrained, first run", sorted(first), 0),
+        Series::line("best classical rule", sorted(rule), 4),
+    ];
+    let mut cdf = Axes::new("after one run, plants sorted", "fraction of plants", "ISE / ISE optimum − 1");
+    cdf.log_y = true;
+    emtd3_lab::plot::panel(&out.join("pretrained_ratios"), &[(runs, series), (cdf, dist)])
 }

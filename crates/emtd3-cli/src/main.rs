@@ -778,13 +778,23 @@ fn tune(
             ("autotune", result.best.gains, result.best.ise, result.experiments.len())
         }
         Method::Pretrained => {
+            if a.gain_box.is_some() {
+                return fail(
+                    "--box",
+                    "with --method pretrained",
+                    "the pretrained policy proposes from its own range; --box is for the other methods",
+                );
+            }
             let policy =
                 emtd3::pretrained::PretrainedPolicy::embedded().or_else(|e| fail("--method", "pretrained", e))?;
             let bump = 0.1 * (lp.actuator().max() - lp.actuator().min());
             let o = emtd3::pretrained::PretrainedOptions::new(bump, n);
-            let result = emtd3::pretrained::tune(&mut lp, &policy, &o).or_else(|e| {
-                let hint = "the policy needs a plant that settles after a bump; --method autotune does not";
-                fail("--method", "pretrained", format!("{e} ({hint})"))
+            let result = emtd3::pretrained::tune(&mut lp, &policy, &o).or_else(|e| match e {
+                emtd3::Emtd3Error::Plant(PlantError::InvalidParameter { name: "bump test drift", .. }) => {
+                    let hint = "the policy needs a plant that settles after a bump; --method autotune does not";
+                    fail("--method", "pretrained", format!("{e} ({hint})"))
+                }
+                e => fail("--method", "pretrained", e),
             })?;
             if !result.outside_family.is_empty() {
                 eprintln!(

@@ -58,7 +58,9 @@ fn tune_runs_every_method_within_its_budget() {
     for (method, budget) in
         [("autotune", "5"), ("pretrained", "3"), ("nelder-mead", "15"), ("random", "15"), ("emtd3", "100")]
     {
-        let v = json(&with("tune", &["--method", method, "--budget", budget, "--box", "15,15,10", "--json"]));
+        // The pretrained policy chooses from its own range (no --box).
+        let b: &[&str] = if method == "pretrained" { &[] } else { &["--box", "15,15,10"] };
+        let v = json(&with("tune", &[&["--method", method, "--budget", budget, "--json"], b].concat()));
         for key in ["method", "kp", "ti", "td", "ise", "runs", "seconds"] {
             assert!(v.get(key).is_some(), "{method} lacks {key}");
         }
@@ -98,7 +100,8 @@ fn identify_and_rules_work_from_a_recorded_bump_test() {
 
 #[test]
 fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
-    let cases: [(&[&str], &str); 23] = [
+    let cases: [(&[&str], &str); 24] = [
+        (&["tune", "--tf", "1/(s+1)^2", "--method", "pretrained", "--box", "5,5,5"], "--box"),
         // The pretrained policy needs a plant that settles after a bump.
         (&["tune", "--tf", "1/(s(5s+1))", "--delay", "3", "--dt", "0.5", "--method", "pretrained"], "--method"),
         (&["identify", "--tf", "1/(s+1)^3", "--hysteresis", "0.1"], "--hysteresis"),

@@ -116,7 +116,7 @@ fn training_is_bit_identical_at_one_and_two_threads_and_across_a_checkpoint() {
         pool.install(|| {
             let mut t = FamilyTrainer::new(cfg.clone(), 5).unwrap();
             t.run(96, |_| {}).unwrap();
-            t.policy().unwrap().network
+            t.policy().unwrap().network().clone()
         })
     };
     let one = train(1);
@@ -127,8 +127,15 @@ fn training_is_bit_identical_at_one_and_two_threads_and_across_a_checkpoint() {
     let state: FamilyTrainerState = serde_json::from_str(&text).unwrap();
     let mut resumed = FamilyTrainer::resume(state).unwrap();
     resumed.run(48, |_| {}).unwrap();
-    assert_eq!(resumed.policy().unwrap().network, one, "resumed from a checkpoint: the same bits");
-    assert_ne!(FamilyTrainer::new(cfg, 6).unwrap().policy().unwrap().network, one, "another seed differs");
+    assert_eq!(resumed.policy().unwrap().network(), &one, "resumed from a checkpoint: the same bits");
+    let mut other = FamilyTrainer::new(cfg, 6).unwrap();
+    other.run(96, |_| {}).unwrap();
+    assert_ne!(other.policy().unwrap().network(), &one, "another seed differs");
+    // Progress survives a resume.
+    let mut seen = 0;
+    let state: FamilyTrainerState = serde_json::from_str(&text).unwrap();
+    FamilyTrainer::resume(state).unwrap().run(48, |p| seen = p.episodes).unwrap();
+    assert_eq!(seen, 96 / 4 * 4, "episodes counted across the checkpoint");
 }
 
 #[test]
@@ -144,6 +151,41 @@ fn bad_training_settings_are_refused_by_name() {
             other => panic!("{what}: {other:?}"),
         }
     }
+    for (bad, what) in [
+        (Effort { grid: [4096; 3], polish: 0 }, "effort grid"),
+        (Effort { grid: [1, 8, 8], polish: 0 }, "effort grid"),
+        (Effort { grid: [8; 3], polish: 2_000_000 }, "effort polish"),
+    ] {
+        assert!(matches!(bad.validate(), Err(Emtd3Error::InvalidConfig { what: w, .. }) if w == what), "{bad:?}");
+        let env = FamilyEnvConfig { reference: bad, ..FamilyEnvConfig::default() };
+        assert!(matches!(FamilyEnv::new(env), Err(Emtd3Error::InvalidConfig { what: w, .. }) if w == what));
+    }
+    let rule = LoopRule { samples_per_t63: 0.5, ..LoopRule::default() };
+    assert!(matches!(
+        FamilyEnv::new(FamilyEnvConfig { loop_rule: rule, ..FamilyEnvConfig::default() }),
+        Err(Emtd3Error::Plant(PlantError::InvalidParameter { name: "samples_per_t63", .. }))
+    ));
+    // A tampered checkpoint is refused by what is wrong with it.
+    let mut t = FamilyTrainer::new(c.clone(), 0).unwrap();
+    t.run(8, |_| {}).unwrap();
+    let state = t.checkpoint().unwrap();
+    for tamper in [
+        (|s: &mut FamilyTrainerState| s.interactions = 100_000) as fn(&mut FamilyTrainerState),
+        |s| s.interactions = 6,
+        |s| s.episodes.push(1),
+        |s| s.episodes[0] = 0,
+        |s| s.recent = vec![1.0; 1001],
+        |s| s.recent.push(f64::NAN),
+    ] {
+        let mut bad = state.clone();
+        tamper(&mut bad);
+        assert!(matches!(FamilyTrainer::resume(bad), Err(Emtd3Error::BadCheckpoint(_))));
+    }
+    // Stepping past an episode's last run is refused.
+    let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();
+    env.reset(0).unwrap();
+    env.step(&[0.0; 3]).unwrap();
+    assert!(env.step(&[0.0; 3]).is_err());
     // Mid-episode checkpoints are refused.
     let mut t = FamilyTrainer::new(small(96, 3), 0).unwrap();
     t.run(4, |_| {}).unwrap();
@@ -170,10 +212,13 @@ fn a_policy_file_is_validated_before_it_runs() {
     ] {
         assert!(matches!(result, Err(Emtd3Error::BadPolicy(_))), "{what}: {result:?}");
     }
+    let mut network = p.network().clone();
+    network.params[5] = f64::NAN;
+    assert!(matches!(PretrainedPolicy::new(*p.env(), network, p.training().clone()), Err(Emtd3Error::BadPolicy(_))));
     v["training"]["seed"] = 7.into();
     assert!(PretrainedPolicy::from_json(&v.to_string()).is_ok(), "the record is not checked");
     assert!(p.act(&[0.0; 3]).is_err(), "a wrong-length observation");
-    let mut obs = vec![0.5; p.env.features.observation_dim()];
+    let mut obs = vec![0.5; p.env().features.observation_dim()];
     obs[3] = f64::NAN;
     assert!(p.act(&obs).is_err());
 }
@@ -182,18 +227,47 @@ fn a_policy_file_is_validated_before_it_runs() {
 fn tune_runs_exactly_its_budget_and_a_shorter_budget_is_a_prefix() {
     let policy = PretrainedPolicy::embedded().unwrap();
     let (lp, _) = family_loop(&member());
-    let long = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 10)).unwrap();
-    let short = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 3)).unwrap();
-    assert_eq!(long.experiments.len(), 10);
-    assert_eq!(short.experiments[..], long.experiments[..3]);
-    let one = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 1)).unwrap();
-    assert_eq!(one.experiments[..], long.experiments[..1]);
-    assert_eq!(one.best, one.experiments[0]);
-    assert_eq!(one.experiments[0].gains, policy.env.features.gains(&one.scales, one.proposal).unwrap());
-    assert!(long.best.ise <= long.experiments.iter().map(|e| e.ise).fold(f64::INFINITY, f64::min));
+    let long = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 30)).unwrap();
+    assert_eq!(long.experiments.len(), 30);
+    // Every budget, including those that stop Nelder–Mead inside an expansion or a shrink.
+    for budget in 1..=12 {
+        let short = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, budget)).unwrap();
+        assert_eq!(short.experiments[..], long.experiments[..budget], "budget {budget}");
+        assert_eq!(short.best, pid_plant::best_of(&short.experiments).unwrap());
+    }
+    let one = &long.experiments[0];
+    assert_eq!(one.gains, policy.env().features.gains(&long.scales, long.proposal).unwrap());
+    assert!(long.best.ise < one.ise, "the refinement improves on the proposal here");
     // The bump's size does not matter to a linear plant (only its sign and the limits).
     let half = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(0.5, 1)).unwrap();
-    assert!((half.experiments[0].ise / one.experiments[0].ise - 1.0).abs() < 1e-6);
+    assert!((half.experiments[0].ise / one.ise - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn the_features_hardly_depend_on_the_bump_tests_sampling() {
+    // The family's bump test (Δt = t/100) against the loop's own (Δt = T63/20) and a coarse one
+    // (T63/8): the same plant, the same windows.
+    let m = Member::new(1.0, 1.0, 0.0, 2.0, 5.0).unwrap(); // e^{−2s}/(s + 1)
+    let f = Features::default();
+    let fine = m.bump_test().unwrap();
+    let scales = BumpScales::of(&fine).unwrap();
+    let block = |dt: f64| {
+        let g = m.transfer_function().unwrap();
+        // The dead time exact (a real sensor samples the continuous output), not rounded.
+        let p = DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let n = (20.0 * scales.t63 / dt) as usize;
+        let test = pid_plant::identify::StepResponse::new(dt, 1.0, p.simulate(&vec![1.0; n])).unwrap();
+        let mut out = vec![0.0; 25];
+        f.bump_block(&test, &scales, 5.0, &mut out).unwrap();
+        out
+    };
+    let mut reference = vec![0.0; 25];
+    f.bump_block(&fine, &scales, 5.0, &mut reference).unwrap();
+    // T63 = 3 s: Δt = 2/13 s ≈ T63/20 and 2/5 s ≈ T63/7.5, both whole samples of the dead time.
+    for (dt, tol) in [(2.0 / 13.0, 0.006), (0.4, 0.02)] {
+        let worst = block(dt).iter().zip(&reference).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst < tol, "Δt = {dt}: {worst}");
+    }
 }
 
 #[test]
@@ -201,9 +275,14 @@ fn a_policy_that_sees_its_last_run_is_asked_again_after_each() {
     let mut t = FamilyTrainer::new(small(48, 3), 2).unwrap();
     t.run(48, |_| {}).unwrap();
     let policy = t.policy().unwrap();
+    assert_eq!(policy.env().features.run_points, 16);
     let (lp, _) = family_loop(&member());
     let r = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 4)).unwrap();
     assert_eq!(r.experiments.len(), 4);
+    // Its answers change with what it saw (it is not Nelder–Mead's simplex either: no fixed steps).
+    assert_ne!(r.experiments[0].gains, r.experiments[1].gains);
+    let short = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, 2)).unwrap();
+    assert_eq!(short.experiments[..], r.experiments[..2]);
 }
 
 #[test]
@@ -282,7 +361,7 @@ fn the_embedded_policy_tunes_unseen_family_plants_near_their_optimum() {
     for _ in 0..16 {
         let m = Family::sopdt().sample(&mut rng).unwrap();
         let (mut lp, scales) = family_loop(&m);
-        let opt = normalised_optimum(&mut lp, &scales, &policy.env.features, Effort::OPTIMUM).unwrap();
+        let opt = normalised_optimum(&mut lp, &scales, &policy.env().features, Effort::OPTIMUM).unwrap();
         let r = tune(&mut lp, &policy, &PretrainedOptions::new(1.0, 10)).unwrap();
         first.push(r.experiments[0].ise / opt.ise);
         tenth.push(r.best.ise / opt.ise);
@@ -290,8 +369,8 @@ fn the_embedded_policy_tunes_unseen_family_plants_near_their_optimum() {
     first.sort_by(f64::total_cmp);
     tenth.sort_by(f64::total_cmp);
     let (m1, m10) = (first[8], tenth[8]);
-    // The targets for the median (docs/PRETRAINED.md: 1.011 and 1.005 over 200 plants).
+    // docs/PRETRAINED.md's targets for the median (measured there over 200 plants).
     assert!(m1 < 1.05, "median after one run {m1}");
-    assert!(m10 < 1.02 && m10 <= m1, "median after ten runs {m10}");
+    assert!(m10 < 1.02, "median after ten runs {m10}");
     assert!(first.iter().all(|r| r.is_finite() && *r >= 0.999), "{first:?}");
 }

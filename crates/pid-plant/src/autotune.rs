@@ -232,7 +232,8 @@ pub fn search_loop<P: Plant>(
     let mut traj = Trajectory::with_capacity(lp.horizon());
     let mut experiments = Vec::with_capacity(budget.min(1 << 16));
     let mut failure = None;
-    let nm = NelderMeadOptions { max_evaluations: budget, f_tol: 0.0, x_tol: 0.0 };
+    // Negative tolerances: never "converged", so a collapsed simplex still spends the budget.
+    let nm = NelderMeadOptions { max_evaluations: budget, f_tol: -1.0, x_tol: -1.0 };
     nelder_mead(
         |x| match gain_box.gains([x[0], x[1], x[2]]) {
             // Nelder–Mead may ask for a few points past its budget; those are not run.

@@ -291,9 +291,15 @@ impl Default for LoopRule {
 }
 
 impl LoopRule {
-    /// `(Δt, horizon in samples, actuator)` for a plant with these scales and `headroom`: the
-    /// actuator is `[0, headroom · setpoint/K̂]`.
-    pub fn sizes(&self, scales: &BumpScales, headroom: f64) -> Result<(f64, usize, Saturation)> {
+    /// Checks the fields (the error names the field): finite, `samples_per_t63 ≥ 1`,
+    /// `horizon_t63 > 0`, `setpoint > 0`, and at most [`crate::MAX_HORIZON`] samples.
+    ///
+    /// ```
+    /// use pid_plant::family::LoopRule;
+    /// assert!(LoopRule::default().validate().is_ok());
+    /// assert!(LoopRule { horizon_t63: 0.0, ..LoopRule::default() }.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<()> {
         let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
         if !(self.samples_per_t63.is_finite() && self.samples_per_t63 >= 1.0) {
             return bad("samples_per_t63", self.samples_per_t63, ">= 1");
@@ -304,6 +310,22 @@ impl LoopRule {
         if !(self.setpoint.is_finite() && self.setpoint > 0.0) {
             return bad("setpoint", self.setpoint, "> 0 (a step up from rest)");
         }
+        let samples = (self.horizon_t63 * self.samples_per_t63).round();
+        if samples > crate::closed_loop::MAX_HORIZON as f64 {
+            return Err(PlantError::TooLarge {
+                what: "horizon (samples)",
+                value: samples,
+                max: crate::closed_loop::MAX_HORIZON,
+            });
+        }
+        Ok(())
+    }
+
+    /// `(Δt, horizon in samples, actuator)` for a plant with these scales and `headroom`: the
+    /// actuator is `[0, headroom · setpoint/K̂]`.
+    pub fn sizes(&self, scales: &BumpScales, headroom: f64) -> Result<(f64, usize, Saturation)> {
+        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        self.validate()?;
         if !(headroom.is_finite() && headroom > 1.0) {
             return bad("headroom", headroom, "> 1 (the actuator must reach past the setpoint's input)");
         }
@@ -315,13 +337,7 @@ impl LoopRule {
         if !(dt.is_finite() && dt > 0.0) {
             return bad("bump test t63", scales.t63, "> 0");
         }
-        if samples > crate::closed_loop::MAX_HORIZON as f64 {
-            return Err(PlantError::TooLarge {
-                what: "horizon (samples)",
-                value: samples,
-                max: crate::closed_loop::MAX_HORIZON,
-            });
-        }
+        // (validate() bounded the horizon.)
         let u_max = headroom * self.setpoint / scales.gain;
         Ok((dt, (samples as usize).max(1), Saturation::new(0.0, u_max)?))
     }

@@ -29,7 +29,8 @@ pub struct NelderMeadOptions {
     pub max_evaluations: usize,
     /// Stop when `f_worst − f_best ≤ f_tol · max(|f_best|, 1e-300)` …
     pub f_tol: f64,
-    /// … and every vertex is within `x_tol` of the best (max-norm).
+    /// … and every vertex is within `x_tol` of the best (max-norm). A negative tolerance never
+    /// stops it early: it spends `max_evaluations`.
     pub x_tol: f64,
 }
 

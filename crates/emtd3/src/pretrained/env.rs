@@ -12,7 +12,8 @@ use super::features::Features;
 use crate::error::{Emtd3Error, Result};
 
 /// How hard [`normalised_optimum`] searches: a grid of `grid` points along `(ln Kp·K̂, ln τI/T̂₆₃,
-/// τD/T̂₆₃)` over the features' box, then a Nelder–Mead polish of `polish` runs.
+/// τD/T̂₆₃)` over the features' box, then a Nelder–Mead polish of about `polish` runs (its own
+/// count: at least its first simplex, and it may finish the step it is in).
 ///
 /// ```
 /// let e = emtd3::pretrained::Effort::REFERENCE;
@@ -27,14 +28,45 @@ pub struct Effort {
     pub polish: usize,
 }
 
+/// The most grid points an [`Effort`] may ask for (about 5 s of the family's loops on one core).
+pub const MAX_EFFORT_POINTS: usize = 10_000_000;
+
 impl Effort {
+    /// Checks the grid (each axis `2 ..= 4096`, at most [`MAX_EFFORT_POINTS`] in all) and the
+    /// polish (at most 10⁶ runs).
+    pub fn validate(&self) -> Result<()> {
+        if let Some(&n) = self.grid.iter().find(|&&n| !(2..=4096).contains(&n)) {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "effort grid",
+                value: n as f64,
+                expected: "2 ..= 4096 points per axis",
+            });
+        }
+        let points: usize = self.grid.iter().product();
+        if points > MAX_EFFORT_POINTS {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "effort grid",
+                value: points as f64,
+                expected: "at most MAX_EFFORT_POINTS in all",
+            });
+        }
+        if self.polish > 1_000_000 {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "effort polish",
+                value: self.polish as f64,
+                expected: "at most 10^6 runs",
+            });
+        }
+        Ok(())
+    }
+
     /// The training reward's reference: 320 grid runs and 100 polishing runs (≈ 0.3 ms a plant).
     pub const REFERENCE: Effort = Effort { grid: [8, 8, 5], polish: 100 };
     /// The evaluation's optimum: 9 216 grid runs and 2 000 polishing runs.
     pub const OPTIMUM: Effort = Effort { grid: [32, 24, 12], polish: 2000 };
 }
 
-/// The best point [`normalised_optimum`] found.
+/// The best point [`normalised_optimum`] found (see its example).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NormalisedOptimum {
     /// In action units (`ln Kp·K̂, ln τI/T̂₆₃, τD/T̂₆₃`).
@@ -163,6 +195,8 @@ impl FamilyEnvConfig {
     pub fn validate(&self) -> Result<()> {
         self.family.validate()?;
         self.features.validate()?;
+        self.loop_rule.validate()?;
+        self.reference.validate()?;
         if self.runs_per_episode == 0 || self.runs_per_episode > 1000 {
             return Err(Emtd3Error::InvalidConfig {
                 what: "runs_per_episode",
@@ -189,6 +223,17 @@ impl FamilyEnvConfig {
 }
 
 /// What a [`FamilyEnv`] step reports.
+///
+/// ```
+/// use emtd3::pretrained::{FamilyEnv, FamilyEnvConfig};
+/// use rl_core::Env;
+/// let mut env = FamilyEnv::new(FamilyEnvConfig::default())?;
+/// env.reset(0)?;
+/// let info = env.step(&[0.5, 0.0, 0.2])?.info;
+/// assert_eq!(info.ratio, (info.ise / info.reference).min(100.0));
+/// assert_eq!(info.best_ratio, info.ratio);                       // the episode's only run
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FamilyInfo {
     /// The episode's plant.
@@ -213,7 +258,9 @@ struct Episode {
     reference: f64,
     obs: Vec<f64>,
     run: usize,
+    /// The best action so far and its ISE.
     best: ([f64; 3], f64),
+    best_ratio: f64,
 }
 
 /// One episode = one plant drawn from the family, tuned in `runs_per_episode` closed-loop runs.
@@ -313,7 +360,16 @@ impl Env for FamilyEnv {
             let mut lp = self.cfg.loop_rule.closed_loop(&member, &test)?;
             let reference = normalised_optimum(&mut lp, &scales, &self.cfg.features, self.cfg.reference)?.ise;
             let obs = Self::first_observation(&self.cfg.features, &test, &scales, &lp)?;
-            Ok(Episode { member, scales, lp, reference, obs, run: 0, best: ([0.0; 3], f64::INFINITY) })
+            Ok(Episode {
+                member,
+                scales,
+                lp,
+                reference,
+                obs,
+                run: 0,
+                best: ([0.0; 3], f64::INFINITY),
+                best_ratio: f64::INFINITY,
+            })
         })()
         .map_err(|e| RlError::Env(Box::new(e)))?;
         let obs = episode.obs.clone();
@@ -330,26 +386,39 @@ impl Env for FamilyEnv {
             value: 0.0,
             expected: "reset first",
         })?;
-        let a = [action[0], action[1], action[2]];
+        if ep.run >= self.cfg.runs_per_episode {
+            return Err(RlError::InvalidConfig {
+                what: "FamilyEnv::step after the episode's last run",
+                value: ep.run as f64,
+                expected: "reset first",
+            });
+        }
+        // Into the box first, so the run block records the action that ran.
+        let mut a = [action[0], action[1], action[2]];
+        self.space.clamp(&mut a)?;
         let f = &self.cfg.features;
         let gains = f.gains(&ep.scales, a).map_err(|e| RlError::Env(Box::new(e)))?;
         let ise = ep.lp.ise_or_inf(gains, &mut self.traj);
         let ratio = (ise / ep.reference).min(self.cfg.max_ratio);
         let ratio = if ratio.is_nan() { self.cfg.max_ratio } else { ratio };
-        let previous = ep.best.1;
+        let previous = ep.best_ratio;
         let reward = if ep.run == 0 { -ratio.ln() } else { (previous / previous.min(ratio)).ln() };
-        if ratio < ep.best.1 {
-            ep.best = (a, ratio);
+        if ratio < ep.best_ratio {
+            ep.best_ratio = ratio;
+        }
+        // The best run as the policy sees it at run time: the least measured ISE (uncapped).
+        if ise < ep.best.1 || ep.run == 0 {
+            ep.best = (a, ise);
         }
         ep.run += 1;
         let terminated = ep.run >= self.cfg.runs_per_episode;
         if f.run_points > 0 {
             let start = f.bump_points + 1;
-            let (last, best) = ((a, ise), (ep.best.0, ep.best.1 * ep.reference));
-            f.run_block(&ep.lp, &self.traj, &ep.scales, last, best, &mut ep.obs[start..])
+            f.run_block(&ep.lp, &self.traj, &ep.scales, (a, ise), ep.best, &mut ep.obs[start..])
                 .map_err(|e| RlError::Env(Box::new(e)))?;
         }
-        let info = FamilyInfo { member: ep.member, gains, ise, reference: ep.reference, ratio, best_ratio: ep.best.1 };
+        let info =
+            FamilyInfo { member: ep.member, gains, ise, reference: ep.reference, ratio, best_ratio: ep.best_ratio };
         Ok(Step { observation: ep.obs.clone(), reward, terminated, truncated: false, info })
     }
 }

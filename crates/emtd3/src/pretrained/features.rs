@@ -13,7 +13,8 @@ use crate::error::{Emtd3Error, Result};
 ///
 /// **Observation** (length [`Features::observation_dim`]):
 /// 1. the bump test: `y(t)/(K̂ · step)` averaged over `bump_points` equal windows of
-///    `t/T̂₆₃ ∈ [0, bump_span]` (a noisy record is smoothed, a coarse one interpolated);
+///    `t/T̂₆₃ ∈ [0, bump_span]` — the exact mean of the samples' linear interpolation, so a noisy
+///    record is smoothed and the features hardly depend on the record's `Δt`;
 /// 2. the loop's headroom `h = u_max/u_ss`, `u_ss = y_sp/K̂` the input the setpoint needs (from
 ///    rest at `u = 0`; the family's actuators start at 0, a lower limit is not seen), as
 ///    `log₁₀ h − 1`;
@@ -205,24 +206,37 @@ impl Features {
     }
 }
 
-/// Means of `y` (sampled every `dt` from 0) over `out.len()` equal windows of `[0, span]`; a
-/// window holding no sample takes the linear interpolation at its centre; time past the record
-/// takes its last value.
+/// Means of `y` (sampled every `dt` from 0) over `out.len()` equal windows of `[0, span]`: the
+/// exact integral of the samples' linear interpolation over each window, over its width — so the
+/// features do not depend on where the sampling instants fall, nor (beyond the interpolation's
+/// accuracy) on `Δt`; time past the record takes its last value.
 fn window_means(y: &[f64], dt: f64, span: f64, out: &mut [f64]) {
     let n = out.len();
-    let at = |t: f64| {
-        let x = t / dt;
-        let k = x.floor() as usize;
-        match (y.get(k), y.get(k + 1)) {
-            (Some(&a), Some(&b)) => a + (b - a) * (x - k as f64),
-            (Some(&a), None) => a,
-            _ => y.last().copied().unwrap_or(0.0),
+    let Some(&last) = y.last() else {
+        out.fill(0.0);
+        return;
+    };
+    // ∫₀ᵗ of the interpolant, for t increasing from one call to the next (k and the sum so far
+    // carried along): one pass over the record.
+    let (mut k, mut whole) = (0usize, 0.0);
+    let mut integral = |t: f64| {
+        while k + 1 < y.len() && ((k + 1) as f64) * dt <= t {
+            whole += 0.5 * dt * (y[k] + y[k + 1]);
+            k += 1;
+        }
+        let x = t / dt - k as f64;
+        if k + 1 < y.len() {
+            whole + dt * (x * y[k] + 0.5 * x * x * (y[k + 1] - y[k]))
+        } else {
+            whole + (t - k as f64 * dt) * last
         }
     };
+    let mut before = integral(0.0);
     for (j, o) in out.iter_mut().enumerate() {
         let (t0, t1) = (span * j as f64 / n as f64, span * (j + 1) as f64 / n as f64);
-        let (k0, k1) = ((t0 / dt).ceil() as usize, ((t1 / dt).ceil() as usize).min(y.len()));
-        *o = if k1 > k0 { y[k0..k1].iter().sum::<f64>() / (k1 - k0) as f64 } else { at(0.5 * (t0 + t1)) };
+        let after = integral(t1);
+        *o = (after - before) / (t1 - t0);
+        before = after;
     }
 }
 
@@ -248,12 +262,20 @@ mod tests {
         let mut out = [0.0; 4];
         window_means(&y, 0.01, 4.0, &mut out);
         for (j, o) in out.iter().enumerate() {
-            assert!((o - (j as f64 + 0.5 - 0.005)).abs() < 1e-9, "{j}: {o}");
+            assert!((o - (j as f64 + 0.5)).abs() < 1e-12, "{j}: {o}");
         }
-        // Coarse sampling: one sample per two windows, interpolated at the centres.
-        let y = [0.0, 2.0, 4.0, 6.0];
-        window_means(&y, 2.0, 6.0, &mut out[..3]);
-        assert_eq!(out[..3], [0.0, 2.0, 4.0]);
+        // Coarse sampling, windows that do not align with the samples: the interpolant's mean.
+        // y = t² sampled at 0, 2, 4, 6 is interpolated by chords 2t, 6t − 8, 10t − 24.
+        let y = [0.0, 4.0, 16.0, 36.0];
+        window_means(&y, 2.0, 3.0, &mut out[..3]);
+        // [0, 1] and [1, 2] on 2t; [2, 3] on 6t − 8: ∫ = 7.
+        assert!(out[..3].iter().zip([1.0, 3.0, 7.0]).all(|(o, e)| (o - e).abs() < 1e-12), "{out:?}");
+        window_means(&y, 2.0, 6.0, &mut out[..2]);
+        // [0, 3]: ∫₀² 2t + ∫₂³ (6t − 8) = 4 + 7 = 11 → 11/3; [3, 6]: ∫₃⁴ (6t − 8) + ∫₄⁶ (10t − 24) = 13 + 52 = 65 → 65/3.
+        assert!((out[0] - 11.0 / 3.0).abs() < 1e-12 && (out[1] - 65.0 / 3.0).abs() < 1e-12, "{out:?}");
+        // Past the record: its last value.
+        window_means(&[1.0, 3.0], 1.0, 4.0, &mut out[..2]);
+        assert!((out[0] - 2.5).abs() < 1e-12 && (out[1] - 3.0).abs() < 1e-12, "{out:?}"); // [0,2]: (2 + 3)/2
     }
 
     #[test]

@@ -34,8 +34,10 @@ mod policy;
 mod train;
 mod tune;
 
-pub use env::{Effort, FamilyEnv, FamilyEnvConfig, FamilyInfo, NormalisedOptimum, normalised_optimum};
+pub use env::{
+    Effort, FamilyEnv, FamilyEnvConfig, FamilyInfo, MAX_EFFORT_POINTS, NormalisedOptimum, normalised_optimum,
+};
 pub use features::{Features, MAX_POINTS};
 pub use policy::{ENVELOPE_MEMBERS, PretrainedPolicy, TrainingRecord};
 pub use train::{FamilyProgress, FamilyTrainer, FamilyTrainerState, FamilyTrainingConfig, episode_seed};
-pub use tune::{OutsideFamily, PretrainedOptions, PretrainedTune, tune};
+pub use tune::{OutsideFamily, PretrainedOptions, PretrainedTune, REST_SAMPLES, tune};

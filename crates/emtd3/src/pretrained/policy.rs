@@ -8,6 +8,12 @@ use super::env::FamilyEnvConfig;
 use crate::error::{Emtd3Error, Result};
 
 /// How a policy was trained (for the record; nothing reads it back).
+///
+/// ```
+/// let p = emtd3::pretrained::PretrainedPolicy::embedded()?;
+/// assert_eq!((p.training().algorithm.as_str(), p.training().interactions), ("emtd3", 200_000));
+/// # Ok::<(), emtd3::Emtd3Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainingRecord {
@@ -32,24 +38,20 @@ pub struct TrainingRecord {
 /// ```
 /// use emtd3::pretrained::PretrainedPolicy;
 /// let p = PretrainedPolicy::embedded()?;
-/// assert_eq!(p.version, PretrainedPolicy::VERSION);
-/// let obs = vec![0.5; p.env.features.observation_dim()];
+/// assert_eq!(p.version(), PretrainedPolicy::VERSION);
+/// let obs = vec![0.5; p.env().features.observation_dim()];
 /// let a = p.act(&obs)?;                      // (ln Kp·K, ln τI/T63, τD/T63)
-/// assert!(p.env.features.action_space()?.contains(&a));
+/// assert!(p.env().features.action_space()?.contains(&a));
 /// assert!(PretrainedPolicy::from_json("{}").is_err());
 /// # Ok::<(), emtd3::Emtd3Error>(())
 /// ```
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(try_from = "PolicyRepr", into = "PolicyRepr")]
 pub struct PretrainedPolicy {
-    /// Format version ([`PretrainedPolicy::VERSION`]).
-    pub version: u32,
-    /// The training environment: family, loop rule, features, runs per episode.
-    pub env: FamilyEnvConfig,
-    /// How it was trained.
-    pub training: TrainingRecord,
-    /// The deterministic actor `μ` (pre-tanh outputs).
-    pub network: MlpState,
+    version: u32,
+    env: FamilyEnvConfig,
+    training: TrainingRecord,
+    network: MlpState,
     net: Mlp,
     space: BoxSpace,
     /// [`PretrainedPolicy::envelope`] over [`ENVELOPE_MEMBERS`], computed on first use.
@@ -123,6 +125,26 @@ impl PretrainedPolicy {
         Ok(Self { version: Self::VERSION, env, training, network, net, space, envelope: Default::default() })
     }
 
+    /// The format version ([`PretrainedPolicy::VERSION`]).
+    pub fn version(&self) -> u32 {
+        self.version
+    }
+
+    /// The training environment: family, loop rule, features, runs per episode.
+    pub fn env(&self) -> &FamilyEnvConfig {
+        &self.env
+    }
+
+    /// How it was trained.
+    pub fn training(&self) -> &TrainingRecord {
+        &self.training
+    }
+
+    /// The deterministic actor `μ` (pre-tanh outputs), as stored.
+    pub fn network(&self) -> &MlpState {
+        &self.network
+    }
+
     /// Reads and validates a policy file's text.
     pub fn from_json(text: &str) -> Result<Self> {
         serde_json::from_str(text).map_err(|e| bad(format!("{e}")))
@@ -140,18 +162,25 @@ impl PretrainedPolicy {
     /// ```
     /// let p = emtd3::pretrained::PretrainedPolicy::embedded()?;
     /// let e = p.envelope(200)?;
-    /// assert_eq!(e.len(), p.env.features.bump_points + 1);
+    /// assert_eq!(e.len(), p.env().features.bump_points + 1);
     /// assert!(e.iter().all(|[lo, hi]| lo <= hi));
     /// # Ok::<(), emtd3::Emtd3Error>(())
     /// ```
     pub fn envelope(&self, members: usize) -> Result<Vec<[f64; 2]>> {
         use pid_plant::family::BumpScales;
+        if members == 0 || members > 1_000_000 {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "envelope members",
+                value: members as f64,
+                expected: "1 ..= 10^6",
+            });
+        }
         use rand::SeedableRng;
         let f = self.env.features;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0xE4E1_0BE5);
         let mut range = vec![[f64::INFINITY, f64::NEG_INFINITY]; f.bump_points + 1];
         let mut block = vec![0.0; f.bump_points + 1];
-        for _ in 0..members.max(1) {
+        for _ in 0..members {
             let m = self.env.family.sample(&mut rng)?;
             let test = m.bump_test()?;
             f.bump_block(&test, &BumpScales::of(&test)?, m.headroom, &mut block)?;

@@ -73,6 +73,14 @@ impl FamilyTrainingConfig {
 
     /// Checks every field (and the agent's and the environment's); the error names it.
     pub fn validate(&self) -> Result<()> {
+        let runs = self.env.runs_per_episode;
+        if runs == 0 || runs > 1000 {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "runs_per_episode",
+                value: runs as f64,
+                expected: "1 ..= 1000",
+            });
+        }
         if self.envs == 0 || self.envs > 1024 {
             return Err(Emtd3Error::InvalidConfig { what: "envs", value: self.envs as f64, expected: "1 ..= 1024" });
         }
@@ -90,6 +98,17 @@ impl FamilyTrainingConfig {
 }
 
 /// What the progress callback sees after every round.
+///
+/// ```
+/// use emtd3::pretrained::{FamilyTrainer, FamilyTrainingConfig};
+/// let mut t = FamilyTrainer::new(FamilyTrainingConfig { envs: 2, ..FamilyTrainingConfig::one_run(8) }, 0)?;
+/// let mut last = None;
+/// t.run(8, |p| last = Some(*p))?;
+/// let p = last.unwrap();
+/// assert_eq!((p.interactions, p.total, p.episodes), (8, 8, 8));
+/// assert!(p.recent_median_ratio >= 0.9);
+/// # Ok::<(), emtd3::Emtd3Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FamilyProgress {
     /// Interactions so far.
@@ -98,11 +117,21 @@ pub struct FamilyProgress {
     pub total: u64,
     /// Episodes finished.
     pub episodes: u64,
-    /// Median over the last 1000 finished episodes of the best run's `ISE/reference`.
+    /// Median (the upper one of an even count) over the last 1000 finished episodes of the best
+    /// run's `ISE/reference`; NaN before the first episode ends.
     pub recent_median_ratio: f64,
 }
 
-/// Everything needed to resume a [`FamilyTrainer`] bit-identically.
+/// Everything needed to resume a [`FamilyTrainer`] bit-identically ([`FamilyTrainer::checkpoint`],
+/// [`FamilyTrainer::resume`]; any serde format that stores `f64` exactly).
+///
+/// ```
+/// use emtd3::pretrained::{FamilyTrainer, FamilyTrainerState, FamilyTrainingConfig};
+/// let t = FamilyTrainer::new(FamilyTrainingConfig { envs: 2, ..FamilyTrainingConfig::one_run(8) }, 0)?;
+/// let state: FamilyTrainerState = t.checkpoint()?;
+/// assert_eq!((state.version, state.interactions, state.episodes.len()), (FamilyTrainerState::VERSION, 0, 2));
+/// # Ok::<(), emtd3::Emtd3Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FamilyTrainerState {
@@ -120,6 +149,8 @@ pub struct FamilyTrainerState {
     pub episodes: Vec<u64>,
     /// Interactions so far.
     pub interactions: u64,
+    /// Episodes finished.
+    pub finished: u64,
     /// The last finished episodes' best ratios (at most 1000).
     pub recent: Vec<f64>,
 }
@@ -129,8 +160,17 @@ impl FamilyTrainerState {
     pub const VERSION: u32 = 1;
 }
 
+/// Finished episodes whose best ratio [`FamilyProgress`] summarises.
+const RECENT: usize = 1000;
+
 /// The seed of environment `env`'s `episode`-th plant: a splitmix64 hash, so every environment
 /// draws its own stream of plants whatever the thread count.
+///
+/// ```
+/// use emtd3::pretrained::episode_seed;
+/// assert_eq!(episode_seed(1, 0, 0), episode_seed(1, 0, 0));
+/// assert_ne!(episode_seed(1, 0, 1), episode_seed(1, 1, 0));
+/// ```
 pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
     let mix = |mut z: u64| {
         z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -160,7 +200,7 @@ pub fn episode_seed(seed: u64, env: usize, episode: u64) -> u64 {
 /// let mut resumed = FamilyTrainer::resume(state)?;
 /// resumed.run(48, |_| {})?;
 /// assert_eq!((t.interactions(), resumed.interactions()), (96, 96));
-/// assert_eq!(resumed.policy()?.network, t.policy()?.network); // bit-identical
+/// assert_eq!(resumed.policy()?.network(), t.policy()?.network()); // bit-identical
 /// # Ok::<(), emtd3::Emtd3Error>(())
 /// ```
 #[derive(Debug)]
@@ -175,6 +215,9 @@ pub struct FamilyTrainer {
     interactions: u64,
     recent: Vec<f64>,
     finished: u64,
+    /// An error happened mid-round: the agent's stream and the environments have moved on
+    /// without their transitions, so going on would not be reproducible.
+    broken: bool,
 }
 
 impl FamilyTrainer {
@@ -184,7 +227,7 @@ impl FamilyTrainer {
         let od = cfg.env.features.observation_dim();
         let agent = Emtd3::new(cfg.agent.clone(), od, 3, seed)?;
         let buffer = UniformReplay::new(cfg.agent.buffer_size, od, 3)?;
-        Self::assemble(cfg, seed, agent, buffer, vec![0; 0], 0, Vec::new())
+        Self::assemble(cfg, seed, agent, buffer, vec![0; 0], (0, 0), Vec::new())
     }
 
     fn assemble(
@@ -193,7 +236,7 @@ impl FamilyTrainer {
         agent: Emtd3,
         buffer: UniformReplay,
         episodes: Vec<u64>,
-        interactions: u64,
+        (interactions, finished): (u64, u64),
         recent: Vec<f64>,
     ) -> Result<Self> {
         let n = cfg.envs;
@@ -205,8 +248,7 @@ impl FamilyTrainer {
             .map(|(e, env)| env.reset(episode_seed(seed, e, episodes[e])))
             .collect::<rl_core::Result<Vec<_>>>()?;
         let episodes = episodes.iter().map(|k| k + 1).collect();
-        let finished = 0;
-        Ok(Self { cfg, seed, agent, buffer, envs, obs, episodes, interactions, recent, finished })
+        Ok(Self { cfg, seed, agent, buffer, envs, obs, episodes, interactions, recent, finished, broken: false })
     }
 
     /// Resumes from a checkpoint.
@@ -219,15 +261,27 @@ impl FamilyTrainer {
             )));
         }
         state.config.validate()?;
-        if state.episodes.len() != state.config.envs {
-            return Err(Emtd3Error::BadCheckpoint("one episode count per environment expected".into()));
+        let bad = |m: &str| Err(Emtd3Error::BadCheckpoint(m.into()));
+        if state.episodes.len() != state.config.envs || state.episodes.contains(&0) {
+            return bad("one episode count (>= 1: the episode begun) per environment expected");
+        }
+        let round = (state.config.envs * state.config.env.runs_per_episode) as u64;
+        if state.interactions > state.config.interactions || !state.interactions.is_multiple_of(round) {
+            return bad("interactions past the total, or not between episodes");
+        }
+        if state.recent.len() > RECENT || state.recent.iter().any(|r| !(r.is_finite() && *r >= 0.0)) {
+            return bad("at most 1000 finite recent ratios expected");
         }
         let od = state.config.env.features.observation_dim();
+        if state.buffer.observation_dim() != od || state.buffer.action_dim() != 3 {
+            return bad("the replay buffer's widths do not match the features");
+        }
         let mut agent = Emtd3::new(state.config.agent.clone(), od, 3, 0)?;
         agent.restore(state.agent)?;
         // The environments restart the episode each was about to begin.
         let episodes = state.episodes.iter().map(|k| k.saturating_sub(1)).collect();
-        Self::assemble(state.config, state.seed, agent, state.buffer, episodes, state.interactions, state.recent)
+        let counts = (state.interactions, state.finished);
+        Self::assemble(state.config, state.seed, agent, state.buffer, episodes, counts, state.recent)
     }
 
     /// A snapshot; only between episodes (after a whole number of `runs_per_episode` rounds,
@@ -237,6 +291,7 @@ impl FamilyTrainer {
         if !self.interactions.is_multiple_of(round) {
             return Err(Emtd3Error::BadCheckpoint("a checkpoint is taken between episodes only".into()));
         }
+        self.usable()?;
         Ok(FamilyTrainerState {
             version: FamilyTrainerState::VERSION,
             config: self.cfg.clone(),
@@ -245,6 +300,7 @@ impl FamilyTrainer {
             buffer: self.buffer.clone(),
             episodes: self.episodes.clone(),
             interactions: self.interactions,
+            finished: self.finished,
             recent: self.recent.clone(),
         })
     }
@@ -259,10 +315,27 @@ impl FamilyTrainer {
         &self.cfg
     }
 
+    fn usable(&self) -> Result<()> {
+        if self.broken {
+            return Err(Emtd3Error::BadCheckpoint(
+                "an error interrupted a round: resume from the last checkpoint instead".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// Runs `interactions` more (rounded up to whole rounds, at most to the configured total),
-    /// calling `progress` after each round.
-    pub fn run(&mut self, interactions: u64, mut progress: impl FnMut(&FamilyProgress)) -> Result<()> {
-        let end = (self.interactions + interactions).min(self.cfg.interactions);
+    /// calling `progress` after each round. After an error the trainer refuses to go on (its
+    /// random streams have moved past transitions it did not store): resume from a checkpoint.
+    pub fn run(&mut self, interactions: u64, progress: impl FnMut(&FamilyProgress)) -> Result<()> {
+        self.usable()?;
+        let result = self.rounds(interactions, progress);
+        self.broken = result.is_err();
+        result
+    }
+
+    fn rounds(&mut self, interactions: u64, mut progress: impl FnMut(&FamilyProgress)) -> Result<()> {
+        let end = self.interactions.saturating_add(interactions).min(self.cfg.interactions);
         let space = self.envs[0].action_space().clone();
         let n = self.cfg.envs;
         let mut units = vec![[0.0; 3]; n];
@@ -306,7 +379,7 @@ impl FamilyTrainer {
                         self.obs[e] = obs;
                         self.episodes[e] += 1;
                         self.finished += 1;
-                        if self.recent.len() == 1000 {
+                        if self.recent.len() >= RECENT {
                             self.recent.remove(0);
                         }
                         self.recent.push(step.info.best_ratio);
@@ -337,7 +410,8 @@ impl FamilyTrainer {
     /// SAC (which has no deterministic actor).
     pub fn policy(&self) -> Result<PretrainedPolicy> {
         let state = self.agent.checkpoint();
-        let stochastic = self.interactions <= self.cfg.agent.algorithm.warmup();
+        let warmup = self.cfg.agent.algorithm.warmup();
+        let stochastic = warmup > 0 && self.interactions <= warmup;
         let network = if stochastic {
             mean_of(&state.stochastic_actor.network)?
         } else {

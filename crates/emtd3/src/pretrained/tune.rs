@@ -34,13 +34,14 @@ pub struct PretrainedOptions {
 
 impl PretrainedOptions {
     /// A bump of `bump`, `budget` runs, the loop's horizon as the test's length, a simplex of
-    /// `(0.25, 0.3, 0.08)`: ±28 % in `Kp`, ±35 % in `τI`, 0.08 `T̂₆₃` in `τD`.
+    /// `(0.25, 0.3, 0.08)`: first steps of 28 % in `Kp`, 35 % in `τI` and 0.08 `T̂₆₃` in `τD`
+    /// (each up, or down where up leaves the box).
     pub fn new(bump: f64, budget: usize) -> Self {
         Self { bump, bump_samples: None, budget, simplex: [0.25, 0.3, 0.08] }
     }
 }
 
-/// What [`tune`] did and found.
+/// What [`tune`] did and found (see its example).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PretrainedTune {
     /// The bump test.
@@ -63,6 +64,18 @@ pub struct PretrainedTune {
 }
 
 /// A bump-test feature outside the policy's training range.
+///
+/// ```
+/// use emtd3::pretrained::{tune, PretrainedOptions, PretrainedPolicy};
+/// use pid_plant::{ClosedLoop, DelayRounding, DiscretePlant, Discretisation, PidOptions, Profile, Saturation, TransferFunction};
+/// // e^{−s}/(0.1s + 1): a dead time ten times the lag, far outside the family's (at most twice).
+/// let p = DiscretePlant::new(&TransferFunction::fopdt(1.0, 0.1, 1.0)?, 0.025, Discretisation::Zoh, DelayRounding::Exact)?;
+/// let mut lp = ClosedLoop::new(p, Saturation::new(0.0, 10.0)?, PidOptions::default(), Profile::constant(1.0)?, 880)?;
+/// let r = tune(&mut lp, &PretrainedPolicy::embedded()?, &PretrainedOptions::new(1.0, 1))?;
+/// let o = r.outside_family[0];
+/// assert!(o.value < o.range[0] || o.value > o.range[1]);
+/// # Ok::<(), emtd3::Emtd3Error>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OutsideFamily {
     /// The feature's index in the observation ([`super::Features`]: the bump windows, then the
@@ -74,13 +87,17 @@ pub struct OutsideFamily {
     pub range: [f64; 2],
 }
 
+/// Samples at rest, input 0, averaged into the bump test's baseline before the step.
+pub const REST_SAMPLES: usize = 8;
+
 /// How far past the training range a feature may go before it is reported.
 const ENVELOPE_MARGIN: f64 = 0.02;
 
 /// Tunes `lp` with a pretrained policy, without a model of its plant.
 ///
-/// 1. **Bump test** (not counted in the budget): from rest, hold the input at `options.bump` for
-///    `bump_samples` samples; `K̂` and `T̂₆₃` from it ([`BumpScales::of`]).
+/// 1. **Bump test** (not counted in the budget): from rest, [`REST_SAMPLES`] samples at input 0
+///    for the baseline, then the input held at `options.bump` for `bump_samples` samples; `K̂` and
+///    `T̂₆₃` from it ([`BumpScales::of`]).
 /// 2. **Proposal**: the policy's action for the normalised bump test and the loop's headroom
 ///    ([`FamilyEnv::first_observation`]) — run 1.
 /// 3. **Refinement**, runs 2…`budget`: a policy that sees its last run (`run_points > 0`) is
@@ -128,7 +145,13 @@ pub fn tune<P: Plant>(
     }
     let plant = lp.plant_mut();
     plant.reset();
-    let baseline = plant.output();
+    // The baseline: the mean of a few samples at rest (one sample of a noisy sensor would offset
+    // the whole record).
+    let mut baseline = 0.0;
+    for _ in 0..REST_SAMPLES {
+        baseline += plant.output() / REST_SAMPLES as f64;
+        plant.advance(0.0);
+    }
     let mut y = Vec::with_capacity(samples);
     for _ in 0..samples {
         y.push(plant.output() - baseline);
@@ -136,7 +159,7 @@ pub fn tune<P: Plant>(
     }
     let bump_test = StepResponse::new(lp.dt(), bump, y)?;
     let scales = BumpScales::of(&bump_test)?;
-    let features = policy.env.features;
+    let features = policy.env().features;
     let headroom = headroom(lp, &scales)?;
     let mut obs = FamilyEnv::first_observation(&features, &bump_test, &scales, lp)?;
     // 2. The proposal, and whether the policy has seen a bump test like this one.
@@ -175,7 +198,8 @@ pub fn tune<P: Plant>(
         let space = features.action_space()?;
         let mut failure = None;
         // The proposal counts as the first of its evaluations (answered from the run above).
-        let nm = NelderMeadOptions { max_evaluations: options.budget, f_tol: 0.0, x_tol: 0.0 };
+        // Negative tolerances: never "converged", so a collapsed simplex still spends the budget.
+        let nm = NelderMeadOptions { max_evaluations: options.budget, f_tol: -1.0, x_tol: -1.0 };
         let step = options.simplex;
         let mut seen = 0usize;
         nelder_mead(
