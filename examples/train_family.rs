@@ -2,11 +2,11 @@
 //!
 //! ```text
 //! cargo run --release --example train_family -- [--interactions N] [--seed S] [--envs E]
-//!     [--algorithm emtd3|td3|sac] [--runs-per-episode N] [--out FILE]
+//!     [--algorithm emtd3|td3|sac] [--runs-per-episode N] [--actor-lr-end LR] [--out FILE]
 //!     [--checkpoint FILE [--checkpoint-every N]] [--resume FILE]
 //! ```
 //!
-//! Defaults: 200 000 interactions, seed 1, 8 environments, EMTD3, one run per episode, the
+//! Defaults: 200 000 interactions, seed 3 (the embedded policy's), 8 environments, EMTD3, one run per episode, the
 //! policy written to `target/pretrained/sopdt-v1.json` (copy it to
 //! `crates/emtd3/policies/sopdt-v1.json` to ship it). With `--checkpoint`, the whole trainer
 //! (agent, replay buffer, environments' positions) is written every `--checkpoint-every`
@@ -29,8 +29,9 @@ fn tune_err(e: emtd3::Emtd3Error) -> LabError {
 
 fn run() -> Result<(), LabError> {
     use lexopt::prelude::*;
-    let (mut interactions, mut seed, mut envs, mut runs) = (200_000u64, 1u64, 8usize, 1usize);
+    let (mut interactions, mut seed, mut envs, mut runs) = (200_000u64, 3u64, 8usize, 1usize);
     let mut algorithm = "emtd3".to_string();
+    let mut actor_lr_end: Option<f64> = None;
     let mut out = PathBuf::from("target/pretrained/sopdt-v1.json");
     let (mut checkpoint, mut every, mut resume): (Option<PathBuf>, u64, Option<PathBuf>) = (None, 50_000, None);
     let mut parser = lexopt::Parser::from_env();
@@ -41,6 +42,7 @@ fn run() -> Result<(), LabError> {
             Long("envs") => envs = parser.value()?.parse()?,
             Long("runs-per-episode") => runs = parser.value()?.parse()?,
             Long("algorithm") => algorithm = parser.value()?.string()?,
+            Long("actor-lr-end") => actor_lr_end = Some(parser.value()?.parse()?),
             Long("out") => out = parser.value()?.into(),
             Long("checkpoint") => checkpoint = Some(parser.value()?.into()),
             Long("checkpoint-every") => every = parser.value()?.parse()?,
@@ -48,7 +50,7 @@ fn run() -> Result<(), LabError> {
             Long("help") | Short('h') => {
                 println!(
                     "usage: train_family [--interactions N] [--seed S] [--envs E] [--algorithm emtd3|td3|sac] \
-                     [--runs-per-episode N] [--out FILE] [--checkpoint FILE [--checkpoint-every N]] [--resume FILE]"
+                     [--runs-per-episode N] [--actor-lr-end LR] [--out FILE] [--checkpoint FILE [--checkpoint-every N]] [--resume FILE]"
                 );
                 return Ok(());
             }
@@ -69,6 +71,11 @@ fn run() -> Result<(), LabError> {
                 n => FamilyTrainingConfig::several_runs(interactions, n),
             };
             cfg.envs = envs;
+            if let Some(end) = actor_lr_end {
+                // The actors' learning rate falls linearly to `end` over the run.
+                let start = cfg.agent.actor_lr.value(0);
+                cfg.agent.actor_lr = rl_core::Schedule::Linear { start, end, steps: interactions };
+            }
             cfg.agent.algorithm = match algorithm.as_str() {
                 "emtd3" => cfg.agent.algorithm,
                 "td3" => Algorithm::Td3,
