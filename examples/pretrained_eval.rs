@@ -41,7 +41,7 @@ use emtd3_lab::plot::{Axes, Series};
 use emtd3_lab::stats::Summary;
 use emtd3_lab::{LabError, ensure_dir};
 use pid_plant::family::{BumpScales, Family, LoopRule, Member};
-use pid_plant::identify::{StepResponse, identify, model_for_rule};
+use pid_plant::identify::{identify, model_for_rule};
 use pid_plant::{
     AutotuneOptions, ClosedLoop, DiscretePlant, Experiment, GainBox, MeasurementNoise, NelderMeadOptions, Plant,
     Trajectory, autotune, benchmark, nelder_mead, tuning::Rule,
@@ -119,21 +119,6 @@ fn at_runs(experiments: &[Experiment], clean: &ClosedLoop, optimum: f64) -> [f64
     })
 }
 
-/// A loop's open-loop step response from rest: the input held at `bump` (clamped) for the horizon.
-fn bump_test<P: Plant>(lp: &mut ClosedLoop<P>, bump: f64) -> Result<StepResponse, pid_plant::PlantError> {
-    let u = lp.actuator().apply(bump);
-    let (dt, horizon) = (lp.dt(), lp.horizon());
-    let plant = lp.plant_mut();
-    plant.reset();
-    let y0 = plant.output();
-    let mut y = Vec::with_capacity(horizon);
-    for _ in 0..horizon {
-        y.push(plant.output() - y0);
-        plant.advance(u);
-    }
-    StepResponse::new(dt, u, y)
-}
-
 /// Where the methods run.
 struct Setting<'a> {
     /// The loop the ratios are measured on.
@@ -191,7 +176,7 @@ fn evaluate(name: String, s: &Setting<'_>, policy: &PretrainedPolicy) -> Result<
         }
     }
     // The classical rules on the models identified from a bump test.
-    let test = bump_test(&mut sensor(2)?, s.bump)?;
+    let test = sensor(2)?.bump_test(s.bump, 0, s.clean.horizon())?;
     let mut traj = Trajectory::with_capacity(s.clean.horizon());
     let mut clean = s.clean.clone();
     match identify(&test) {

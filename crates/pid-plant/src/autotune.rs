@@ -142,24 +142,9 @@ pub fn autotune<P: Plant>(lp: &mut ClosedLoop<P>, gain_box: &GainBox, options: &
     // 1–2. The experiment, from rest, and the models it identifies.
     let (bump_test, relay, fits) = match options.start {
         Start::Bump { step } => {
-            if !(step.is_finite() && step != 0.0) {
-                return Err(PlantError::InvalidParameter {
-                    name: "bump",
-                    value: step,
-                    expected: "finite and non-zero",
-                });
-            }
-            // Within the actuator's limits, as any input the loop applies.
-            let bump = lp.actuator().apply(step);
-            let plant = lp.plant_mut();
-            plant.reset();
-            let baseline = plant.output();
-            let mut y = Vec::with_capacity(horizon);
-            for _ in 0..horizon {
-                y.push(plant.output() - baseline);
-                plant.advance(bump);
-            }
-            let test = StepResponse::new(dt, bump, y)?;
+            // Within the actuator's limits, as any input the loop applies; the baseline is the
+            // reading at rest.
+            let test = lp.bump_test(step, 0, horizon)?;
             let fits = identify(&test)?;
             (Some(test), None, fits)
         }

@@ -232,6 +232,58 @@ pub(crate) fn fit_summary(y: &[f64], model: Model, sse: f64) -> Fit {
 
 pub(crate) const SEARCH: NelderMeadOptions = NelderMeadOptions { max_evaluations: 3000, f_tol: 1e-12, x_tol: 1e-9 };
 
+impl<P: crate::plant::Plant> crate::closed_loop::ClosedLoop<P> {
+    /// An open-loop bump test of the loop's plant, through the [`crate::Plant`] trait: reset to
+    /// rest; the baseline — the mean of `rest` readings at input 0 (each followed by one
+    /// interval), or with `rest = 0` the one reading at rest; then the input held at `step`,
+    /// clamped to the actuator's limits, for `samples` samples, each recorded as its change from
+    /// the baseline.
+    ///
+    /// ```
+    /// use pid_plant::paper;
+    /// let mut lp = paper::closed_loop()?;
+    /// let test = lp.bump_test(10.0, 0, 200)?;
+    /// assert_eq!((test.step(), test.len()), (10.0, 200));
+    /// assert!((test.y()[199] / 10.0 - 0.3).abs() < 1e-3);     // the plant's gain, 0.3
+    /// assert!(lp.bump_test(0.0, 0, 200).is_err());
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn bump_test(&mut self, step: f64, rest: usize, samples: usize) -> Result<StepResponse> {
+        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        if !(step.is_finite() && step != 0.0) {
+            return bad("bump", step, "finite and non-zero");
+        }
+        let u = self.actuator().apply(step);
+        if u == 0.0 {
+            return bad("bump", step, "a step the actuator can make (non-zero within its limits)");
+        }
+        for (name, n) in [("bump test rest samples", rest), ("bump test samples", samples)] {
+            if n > crate::closed_loop::MAX_HORIZON {
+                return Err(PlantError::TooLarge { what: name, value: n as f64, max: crate::closed_loop::MAX_HORIZON });
+            }
+        }
+        let dt = self.dt();
+        let plant = self.plant_mut();
+        plant.reset();
+        let baseline = if rest == 0 {
+            plant.output()
+        } else {
+            let mut sum = 0.0;
+            for _ in 0..rest {
+                sum += plant.output();
+                plant.advance(0.0);
+            }
+            sum / rest as f64
+        };
+        let mut y = Vec::with_capacity(samples);
+        for _ in 0..samples {
+            y.push(plant.output() - baseline);
+            plant.advance(u);
+        }
+        StepResponse::new(dt, u, y)
+    }
+}
+
 /// Fits `K e^{−θs}/(τs + 1)`.
 ///
 /// ```

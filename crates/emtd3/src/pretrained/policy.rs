@@ -28,7 +28,7 @@ pub struct TrainingRecord {
 }
 
 /// A deterministic policy `a = box(tanh μ(s))` trained over a family, with everything needed to
-/// use it: the observation's layout and the action's box ([`Features`]), the family and loop
+/// use it: the observation's layout and the action's box ([`Features`](super::Features)), the family and loop
 /// rule it was trained on, and how.
 ///
 /// Read from JSON with [`PretrainedPolicy::from_json`], which checks the version, the network

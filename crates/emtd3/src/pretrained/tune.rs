@@ -138,26 +138,9 @@ pub fn tune<P: Plant>(
     if !(2..=pid_plant::MAX_HORIZON).contains(&samples) {
         return Err(invalid("bump_samples", samples as f64, "2 ..= MAX_HORIZON"));
     }
-    // 1. The bump test, from rest, within the actuator's limits.
-    let bump = lp.actuator().apply(options.bump);
-    if bump == 0.0 {
-        return Err(invalid("bump", options.bump, "a step the actuator can make (non-zero after its limits)"));
-    }
-    let plant = lp.plant_mut();
-    plant.reset();
-    // The baseline: the mean of a few samples at rest (one sample of a noisy sensor would offset
-    // the whole record).
-    let mut baseline = 0.0;
-    for _ in 0..REST_SAMPLES {
-        baseline += plant.output() / REST_SAMPLES as f64;
-        plant.advance(0.0);
-    }
-    let mut y = Vec::with_capacity(samples);
-    for _ in 0..samples {
-        y.push(plant.output() - baseline);
-        plant.advance(bump);
-    }
-    let bump_test = StepResponse::new(lp.dt(), bump, y)?;
+    // 1. The bump test, from rest, within the actuator's limits; the baseline averaged over a
+    //    few samples at rest (one reading of a noisy sensor would offset the whole record).
+    let bump_test = lp.bump_test(options.bump, REST_SAMPLES, samples)?;
     let scales = BumpScales::of(&bump_test)?;
     let features = policy.env().features;
     let headroom = headroom(lp, &scales)?;
