@@ -8,7 +8,8 @@
 //!   [`pid_plant::family::Family`]; the reward is `−ln(ISE/I_ref)` against the plant's reference
 //!   ISE ([`normalised_optimum`]).
 //! * [`FamilyTrainer`] — the agent ([`crate::Emtd3`]; TD3 and SAC too) over many environments
-//!   stepped in parallel, bit-identical per seed at any thread count, with checkpoints.
+//!   stepped in parallel, bit-identical per seed at any thread count on one machine (faer picks
+//!   its kernels by CPU feature, so another CPU may differ in the last bits), with checkpoints.
 //! * [`PretrainedPolicy`] — the trained deterministic actor as a validated, versioned file;
 //!   [`PretrainedPolicy::embedded`] ships with the crate.
 //! * [`tune`] — bump test → proposal → refinement on any [`pid_plant::Plant`], every run returned.
