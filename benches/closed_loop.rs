@@ -3,10 +3,8 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use pid_plant::{
-    ClosedLoop, DiscretePlant, Feedback, Gains, OptimumSearch, PidOptions, Plant, Profile, Trajectory, find_optimum,
-    paper,
-};
+use pid_plant::batch::OneByOne;
+use pid_plant::{ClosedLoop, Gains, OptimumSearch, PidOptions, Profile, Trajectory, find_optimum, paper};
 
 fn closed_loop(c: &mut Criterion) {
     eprintln!("machine: {}", emtd3_lab::machine());
@@ -71,28 +69,6 @@ fn optimum(c: &mut Criterion) {
         b.iter(|| pool.install(|| find_optimum(&scalar, &paper::case_i_box(), &fine).unwrap()))
     });
     g.finish();
-}
-
-/// A `DiscretePlant` that hides `Plant::linear`, so searches run it one gain triple at a time.
-#[derive(Clone)]
-struct OneByOne(DiscretePlant);
-
-impl Plant for OneByOne {
-    fn dt(&self) -> f64 {
-        self.0.dt()
-    }
-    fn reset(&mut self) {
-        self.0.reset();
-    }
-    fn output(&self) -> f64 {
-        self.0.output()
-    }
-    fn advance(&mut self, w: f64) {
-        self.0.advance(w);
-    }
-    fn run<F: Feedback>(&mut self, samples: usize, feedback: &mut F) {
-        self.0.run(samples, feedback);
-    }
 }
 
 criterion_group!(benches, closed_loop, optimum);

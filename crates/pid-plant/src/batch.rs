@@ -339,6 +339,45 @@ impl PidLanes {
     }
 }
 
+/// A plant that hides [`Plant::linear`], so [`ClosedLoop::ise_batch`] and the searches run it one
+/// gain triple at a time — the same ISEs, bit for bit; for measuring or checking the scalar path
+/// against the lanes. Everything else, [`Plant::run`] included, is the inner plant's.
+///
+/// ```
+/// use pid_plant::{batch::OneByOne, paper, ClosedLoop, Gains};
+/// let lp = paper::closed_loop()?;
+/// let mut one = ClosedLoop::new(OneByOne(lp.plant().clone()), lp.actuator(), lp.options(), lp.setpoint().clone(), 200)?;
+/// let gains = [Gains::new(2.8, 12.7, 5.3)?; 3];
+/// let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+/// one.ise_batch(&gains, f64::INFINITY, &mut a)?;
+/// lp.clone().ise_batch(&gains, f64::INFINITY, &mut b)?;
+/// assert_eq!(a, b);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct OneByOne<P>(pub P);
+
+impl<P: Plant> Plant for OneByOne<P> {
+    fn dt(&self) -> f64 {
+        self.0.dt()
+    }
+    fn reset(&mut self) {
+        self.0.reset();
+    }
+    fn output(&self) -> f64 {
+        self.0.output()
+    }
+    fn advance(&mut self, w: f64) {
+        self.0.advance(w);
+    }
+    fn direct_feedthrough(&self) -> bool {
+        self.0.direct_feedthrough()
+    }
+    fn run<F: crate::plant::Feedback>(&mut self, samples: usize, feedback: &mut F) {
+        self.0.run(samples, feedback);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,25 +479,6 @@ mod tests {
             assert_eq!(scalar(&mut lp, *g, f64::INFINITY).to_bits(), o.to_bits(), "{g:?}");
         }
         assert!(out.iter().filter(|v| v.is_infinite()).count() > 5, "{out:?}");
-    }
-
-    /// A plant that hides [`Plant::linear`]: everything runs one gain triple at a time.
-    #[derive(Clone)]
-    struct OneByOne(DiscretePlant);
-
-    impl Plant for OneByOne {
-        fn dt(&self) -> f64 {
-            self.0.dt()
-        }
-        fn reset(&mut self) {
-            self.0.reset();
-        }
-        fn output(&self) -> f64 {
-            self.0.output()
-        }
-        fn advance(&mut self, w: f64) {
-            self.0.advance(w);
-        }
     }
 
     #[test]
