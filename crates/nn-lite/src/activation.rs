@@ -48,7 +48,7 @@ impl Activation {
         match self {
             Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
             Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
-            Activation::Tanh => crate::dense::arch().dispatch(|| pairs.for_each(|(a, &z)| *a = crate::tanh(z))),
+            Activation::Tanh => crate::fastmath::tanh_slice(z, a),
             Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
         }
     }

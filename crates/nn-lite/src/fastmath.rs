@@ -27,24 +27,6 @@ const INV_FACT: [f64; 12] = [
     1.0 / 6_227_020_800.0,
 ];
 
-/// `(e^x − 1, e^x)` for `−2·SATURATE ≤ x ≤ 0` (or NaN): `x = k ln 2 + r`, `|r| ≤ ln 2/2`,
-/// then `e^x − 1 = 2^k expm1 r + (2^k − 1)` and `e^x = 2^k expm1 r + 2^k`, each the sum of two
-/// exact terms, rounded once.
-#[inline(always)]
-fn exp_nonpositive(x: f64) -> (f64, f64) {
-    let k = (x * core::f64::consts::LOG2_E + 0.5).floor();
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut q = INV_FACT[11];
-    for &c in INV_FACT[..11].iter().rev() {
-        q = q * r + c;
-    }
-    let em = r + (r * r) * q;
-    // 2^k from its bits: k + ROUND holds k (two's complement) in the low bits; add the exponent
-    // bias and shift it into the exponent field (k ∈ [−58, 0] here, so the field is in range).
-    let two_k = f64::from_bits(((k + ROUND).to_bits().wrapping_add(1023)) << 52);
-    (two_k * em + (two_k - 1.0), two_k * em + two_k)
-}
-
 /// `tanh x`, within 3 ulp of libm's `tanh` (measured over 4 million points on `[−25, 25]`, a
 /// million on `[−10⁻⁶, 10⁻⁶]` and every decade down to the subnormals: 63 % of the points equal,
 /// 99.9 % within 1 ulp, the few at 3 ulp near `|x| ≈ 0.45–0.98`), `tanh(±∞) = ±1`, `tanh(−0) = −0`,
@@ -52,8 +34,8 @@ fn exp_nonpositive(x: f64) -> (f64, f64) {
 ///
 /// With `m = e^{−2|x|} − 1` and `E = e^{−2|x|}`: `tanh |x| = −m/(2 + m)` below `|x| = ½` (no
 /// cancellation near 0), `(1 − E)/(1 + E)` above (no loss near 1); the sign is copied back.
-/// Branch-free (both are computed and one is selected): in a loop over a slice it becomes
-/// vector instructions.
+/// Branch-free (both quotients' terms are computed and one pair is selected before the one
+/// division): in a loop over a slice it becomes vector instructions.
 ///
 /// ```
 /// // Distance in doubles between two values of one sign.
@@ -66,13 +48,87 @@ fn exp_nonpositive(x: f64) -> (f64, f64) {
 /// ```
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    let a = x.abs();
-    // NaN > SATURATE is false: a NaN passes through.
-    let a = if a > SATURATE { SATURATE } else { a };
-    let (m, e) = exp_nonpositive(-2.0 * a);
-    let small = -m / (2.0 + m);
-    let large = (1.0 - e) / (1.0 + e);
-    (if a < 0.5 { small } else { large }).copysign(x)
+    tanh_lanes(&[x])[0]
+}
+
+/// Elements per block of [`tanh_slice`]: four AVX2 registers, so that four independent
+/// polynomial chains interleave instead of each iteration waiting on its own (2.3 against
+/// 2.8 ns an element one at a time, on a 2-vCPU Xeon; 8 and 32 were no faster).
+const BLOCK: usize = 16;
+
+/// `a[i] = tanh(z[i])` for `i < min(len)`, compiled for the machine's vector unit:
+/// [`tanh`]'s operations in blocks of [`BLOCK`] elements, every stage over the whole block before
+/// the next, so the same bits as [`tanh`].
+pub(crate) fn tanh_slice(z: &[f64], a: &mut [f64]) {
+    crate::dense::arch().dispatch(TanhSlice { z, a });
+}
+
+/// [`tanh_slice`] as a pulp operation: `with_simd` and everything it calls are inlined into the
+/// function pulp compiles for the vector unit (a closure is not always, and then `floor` is a
+/// libm call per element).
+struct TanhSlice<'a> {
+    z: &'a [f64],
+    a: &'a mut [f64],
+}
+
+impl pulp::WithSimd for TanhSlice<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        tanh_blocks(self.z, self.a);
+    }
+}
+
+#[inline(always)]
+fn tanh_blocks(z: &[f64], a: &mut [f64]) {
+    let (mut zs, mut as_) = (z.chunks_exact(BLOCK), a.chunks_exact_mut(BLOCK));
+    for (zb, ab) in (&mut zs).zip(&mut as_) {
+        let x: [f64; BLOCK] = core::array::from_fn(|l| zb[l]);
+        ab.copy_from_slice(&tanh_lanes(&x));
+    }
+    for (a, &z) in as_.into_remainder().iter_mut().zip(zs.remainder()) {
+        *a = tanh(z);
+    }
+}
+
+/// [`tanh`] in `L` lanes, stage by stage; see [`tanh`] for the method.
+///
+/// `e^y − 1` and `e^y` for `y = −2|x| ∈ [−2·SATURATE, 0]` (or NaN): `y = k ln 2 + r`,
+/// `|r| ≤ ln 2/2`, then `e^y − 1 = 2^k expm1 r + (2^k − 1)` and `e^y = 2^k expm1 r + 2^k`, each the
+/// sum of two exact terms, rounded once.
+#[inline(always)]
+fn tanh_lanes<const L: usize>(x: &[f64; L]) -> [f64; L] {
+    let (mut a, mut k, mut r) = ([0.0; L], [0.0; L], [0.0; L]);
+    for l in 0..L {
+        let abs = x[l].abs();
+        // NaN > SATURATE is false: a NaN passes through.
+        a[l] = if abs > SATURATE { SATURATE } else { abs };
+        let y = -2.0 * a[l];
+        k[l] = (y * core::f64::consts::LOG2_E + 0.5).floor();
+        r[l] = (y - k[l] * LN2_HI) - k[l] * LN2_LO;
+    }
+    let mut q = [INV_FACT[11]; L];
+    for &c in INV_FACT[..11].iter().rev() {
+        for l in 0..L {
+            q[l] = q[l] * r[l] + c;
+        }
+    }
+    let mut out = [0.0; L];
+    for l in 0..L {
+        let em = r[l] + (r[l] * r[l]) * q[l];
+        // 2^k from its bits: k + ROUND holds k (two's complement) in the low bits; add the
+        // exponent bias and shift it into the exponent field (k ∈ [−58, 0] here, so the field is
+        // in range).
+        let two_k = f64::from_bits(((k[l] + ROUND).to_bits().wrapping_add(1023)) << 52);
+        let (m, e) = (two_k * em + (two_k - 1.0), two_k * em + two_k);
+        // The quotient is selected before the division, not after: one division instead of
+        // two (the slowest instruction here), the same bits.
+        let small = a[l] < 0.5;
+        let numerator = if small { -m } else { 1.0 - e };
+        let denominator = if small { 2.0 + m } else { 1.0 + e };
+        out[l] = (numerator / denominator).copysign(x[l]);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -106,6 +162,25 @@ mod tests {
             }
         }
         assert!(worst <= 3.0, "worst {worst} ulp");
+    }
+
+    #[test]
+    fn the_slice_version_gives_the_scalar_bits_at_every_length() {
+        let values: Vec<f64> = (0..997)
+            .map(|i| match i % 7 {
+                0 => f64::NAN,
+                1 => (i as f64 - 500.0) * 1e-9,
+                2 => f64::INFINITY * if i % 2 == 0 { 1.0 } else { -1.0 },
+                _ => (i as f64 - 498.5) / 19.0,
+            })
+            .collect();
+        for len in [0, 1, 15, 16, 17, 40, 997] {
+            let mut out = vec![0.0; len];
+            tanh_slice(&values[..len], &mut out);
+            for (z, a) in values[..len].iter().zip(&out) {
+                assert_eq!(a.to_bits(), tanh(*z).to_bits(), "{z} at length {len}");
+            }
+        }
     }
 
     #[test]

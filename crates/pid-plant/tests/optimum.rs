@@ -58,3 +58,44 @@ fn nelder_mead_finds_a_bounded_quadratic_minimum() {
     assert!(r.converged);
     assert!((r.x[0] - 0.3).abs() < 1e-6 && (r.x[1] - 0.7).abs() < 1e-6 && r.x[2].abs() < 1e-9, "{:?}", r.x);
 }
+
+/// The pruned search (a coarse first pass for the bound, then the whole grid in SIMD lanes)
+/// finds exactly the brute-force minimum, first in index order, on a grid whose axes are not
+/// multiples of the coarse pass's stride, a lag with dead time and a setpoint step.
+#[test]
+fn pruned_grid_is_exact_on_another_loop() {
+    let plant = DiscretePlant::new(
+        &TransferFunction::fopdt(1.5, 5.0, 2.0).unwrap(),
+        0.5,
+        Discretisation::Zoh,
+        DelayRounding::Exact,
+    )
+    .unwrap();
+    let mut lp = ClosedLoop::new(
+        plant,
+        Saturation::new(-2.0, 3.0).unwrap(),
+        PidOptions::default(),
+        Profile::steps(1.0, &[(70, 0.4)]).unwrap(),
+        120,
+    )
+    .unwrap();
+    let bounds = GainBox::new([0.1, 0.5, 0.0], [8.0, 12.0, 3.0]).unwrap();
+    let step = [0.3, 0.7, 0.4];
+    let opt = find_optimum(&lp, &bounds, &OptimumSearch { grid: Grid::Step(step), refine: None }).unwrap();
+    let mut t = Trajectory::default();
+    let mut best = (f64::INFINITY, [0.0; 3]);
+    for a in 0..27 {
+        for b in 0..17 {
+            for c in 0..8 {
+                let g = [0.1 + a as f64 * step[0], 0.5 + b as f64 * step[1], c as f64 * step[2]];
+                let ise = lp.ise_or_inf(bounds.gains(g).unwrap(), &mut t);
+                if ise < best.0 {
+                    best = (ise, g);
+                }
+            }
+        }
+    }
+    assert_eq!(opt.grid_points, 27 * 17 * 8);
+    assert_eq!(opt.grid_ise.to_bits(), best.0.to_bits());
+    assert_eq!(opt.grid_gains, bounds.gains(best.1).unwrap());
+}
