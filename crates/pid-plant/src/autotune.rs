@@ -11,7 +11,7 @@ use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
 use crate::error::{PlantError, Result};
 use crate::gain_box::GainBox;
 use crate::gains::Gains;
-use crate::identify::{Fit, StepResponse, identify, model_for_rule};
+use crate::identify::{Fit, REST_SAMPLES, StepResponse, identify, model_for_rule};
 use crate::optimum::{Grid, NelderMeadOptions, OptimumSearch, find_optimum, nelder_mead};
 use crate::plant::Plant;
 use crate::relay::{RelayOptions, RelayTest, UltimateRule, relay_test};
@@ -28,8 +28,9 @@ use crate::tuning::Rule;
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Start {
-    /// A bump test: from rest, hold the input at `step` (actuator units, clamped to the
-    /// actuator's limits) for the loop's horizon.
+    /// A bump test: from rest (its baseline the mean of
+    /// [`REST_SAMPLES`](crate::identify::REST_SAMPLES) readings), hold the input at `step`
+    /// (actuator units, clamped to the actuator's limits) for the loop's horizon.
     Bump {
         /// The input step, finite and non-zero.
         step: f64,
@@ -110,9 +111,10 @@ pub struct Autotune {
 
 /// Tunes `lp` inside `gain_box` without a model of its plant.
 ///
-/// 1. **Experiment** ([`Start`], not counted in the budget): a bump test — from rest, hold the
-///    input at the step (clamped to the actuator's limits) for the loop's horizon and record the
-///    output's change — or a relay test ([`relay_test`]).
+/// 1. **Experiment** ([`Start`], not counted in the budget): a bump test — from rest, average
+///    [`REST_SAMPLES`] readings at input 0 for the baseline, hold the input at the step (clamped
+///    to the actuator's limits) for the loop's horizon and record the output's change from the
+///    baseline — or a relay test ([`relay_test`]).
 /// 2. **Identify** FOPDT, SOPDT and integrating models ([`identify`] for a bump test; a relay
 ///    test fits them to its whole record).
 /// 3. **On the model** (simulation only): every applicable rule's gains and predicted ISE (after
@@ -143,8 +145,8 @@ pub fn autotune<P: Plant>(lp: &mut ClosedLoop<P>, gain_box: &GainBox, options: &
     let (bump_test, relay, fits) = match options.start {
         Start::Bump { step } => {
             // Within the actuator's limits, as any input the loop applies; the baseline is the
-            // reading at rest.
-            let test = lp.bump_test(step, 0, horizon)?;
+            // mean of `REST_SAMPLES` readings at rest.
+            let test = lp.bump_test(step, REST_SAMPLES, horizon)?;
             let fits = identify(&test)?;
             (Some(test), None, fits)
         }

@@ -230,7 +230,52 @@ pub(crate) fn fit_summary(y: &[f64], model: Model, sse: f64) -> Fit {
     Fit { model, rmse: (sse / n).sqrt(), r_squared: if sst > 0.0 { 1.0 - sse / sst } else { 0.0 } }
 }
 
+/// Readings at rest a bump test averages for its baseline ([`crate::ClosedLoop::bump_test`]'s
+/// `rest`), as [`crate::autotune`] runs it: one reading would offset the whole record by that
+/// reading's noise.
+///
+/// ```
+/// assert_eq!(pid_plant::identify::REST_SAMPLES, 8);
+/// ```
+pub const REST_SAMPLES: usize = 8;
+
 pub(crate) const SEARCH: NelderMeadOptions = NelderMeadOptions { max_evaluations: 3000, f_tol: 1e-12, x_tol: 1e-9 };
+
+/// Restarts of [`fit_search`] after the first search, at most.
+const RESTARTS: usize = 4;
+
+/// A least-squares fit's search: [`nelder_mead`] with [`SEARCH`] from `x0` with `step`, then
+/// restarted from its answer `x` with a fresh simplex of `restart(x)` while a restart lowers the
+/// error by more than a relative 10⁻⁹ (at most [`RESTARTS`] times).
+///
+/// A Nelder–Mead in a box can collapse onto a face: once every vertex has been projected onto
+/// `θ = 0`, no later step leaves it, and the search ends at a dead time of zero however much the
+/// data favour another (seen on `e^{−s}/(1 + 100s)` with 1 % noise: `θ = 0` where the error's
+/// minimum is at `θ = 1.1`). A fresh simplex has a vertex off the face again, and it needs a
+/// step of the model's own time scale: a restart with the first search's step (a tenth of the
+/// record, 200 s there) collapsed again.
+pub(crate) fn fit_search(
+    mut f: impl FnMut(&[f64]) -> f64,
+    (x0, step): (&[f64], &[f64]),
+    (lo, hi): (&[f64], &[f64]),
+    restart: impl Fn(&[f64]) -> Vec<f64>,
+) -> Result<crate::optimum::NelderMeadResult> {
+    let mut best = nelder_mead(&mut f, x0, step, lo, hi, SEARCH)?;
+    for _ in 0..RESTARTS {
+        let mut next = nelder_mead(&mut f, &best.x, &restart(&best.x), lo, hi, SEARCH)?;
+        next.evaluations += best.evaluations;
+        let improved = next.f < best.f - 1e-9 * best.f.abs();
+        if next.f < best.f {
+            best = next;
+        } else {
+            best.evaluations = next.evaluations;
+        }
+        if !improved {
+            break;
+        }
+    }
+    Ok(best)
+}
 
 impl<P: crate::plant::Plant> crate::closed_loop::ClosedLoop<P> {
     /// An open-loop bump test of the loop's plant, through the [`crate::Plant`] trait: reset to
@@ -309,7 +354,9 @@ pub fn fit_fopdt(resp: &StepResponse) -> Result<Fit> {
     let lo = [0.0, (resp.dt / 20.0).ln()];
     let hi = [0.5 * t_end, (5.0 * t_end).ln()];
     let x0 = [theta0.min(hi[0]), tau0.max(resp.dt / 10.0).ln().clamp(lo[1], hi[1])];
-    let r = nelder_mead(sse, &x0, &[0.1 * t_end.max(resp.dt), 0.3], &lo, &hi, SEARCH)?;
+    // Restarts step a tenth of the model's time scale θ + τ.
+    let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp()) + resp.dt, 0.3];
+    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart)?;
     let (theta, tau) = (r.x[0], r.x[1].exp());
     let gain = fit_gain(resp, |t| shape_lag(t - theta, tau, 0.0)).0;
     Ok(summary(resp, Model::Fopdt(Fopdt { gain, tau, theta }), r.f))
@@ -324,11 +371,15 @@ pub fn fit_sopdt(resp: &StepResponse) -> Result<Fit> {
     let lo = [0.0, (resp.dt / 20.0).ln(), 0.0];
     let hi = [0.5 * t_end, (5.0 * t_end).ln(), 1.0];
     let mut best: Option<(f64, Vec<f64>)> = None;
-    for r0 in [0.1, 0.4, 0.9] {
+    // `r = 0` starts at the FOPDT fit itself, an SOPDT with `τ₂ = 0`: the SOPDT's error is never
+    // above the FOPDT's, as the nesting of the models demands (without it, a search that had
+    // turned the delay into a small lag, `θ = 0`, could end worse than the FOPDT fit).
+    for r0 in [0.0, 0.1, 0.4, 0.9] {
         // Split the FOPDT's lag and part of its delay between the two time constants.
         let t1 = (f.tau / (1.0 + r0 / 2.0)).max(resp.dt / 10.0);
         let x0 = [(f.theta - r0 * t1 / 2.0).clamp(0.0, hi[0]), t1.ln().clamp(lo[1], hi[1]), r0];
-        let r = nelder_mead(sse, &x0, &[0.05 * t_end.max(resp.dt), 0.2, 0.2], &lo, &hi, SEARCH)?;
+        let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp() * (1.0 + x[2])) + resp.dt, 0.2, 0.2];
+        let r = fit_search(sse, (&x0, &[0.05 * t_end.max(resp.dt), 0.2, 0.2]), (&lo, &hi), restart)?;
         if best.as_ref().is_none_or(|b| r.f < b.0) {
             best = Some((r.f, r.x));
         }
@@ -351,12 +402,14 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
     let lo = [0.0, (resp.dt / 20.0).ln()];
     let hi = [0.5 * t_end, (5.0 * t_end).ln()];
     let x0 = [0.5 * l, (0.5 * l).max(resp.dt / 10.0).ln().clamp(lo[1], hi[1])];
-    let r = nelder_mead(sse, &x0, &[0.1 * t_end.max(resp.dt), 0.3], &lo, &hi, SEARCH)?;
+    let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp()) + resp.dt, 0.3];
+    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart)?;
     // The pure integrator with delay K' e^{−Ls}/s: with noise the lag and the delay trade off
     // against each other, and the simpler model (all of L = θ + τ as delay, which the rules
     // treat conservatively) is kept unless the lag explains a fifth of its error.
     let sse_pure = |x: &[f64]| fit_gain(resp, |t| shape_integrating(t - x[0], 0.0)).1;
-    let pure = nelder_mead(sse_pure, &[l.min(hi[0])], &[0.1 * t_end.max(resp.dt)], &lo[..1], &hi[..1], SEARCH)?;
+    let (x0, step) = ([l.min(hi[0])], [0.1 * t_end.max(resp.dt)]);
+    let pure = fit_search(sse_pure, (&x0, &step), (&lo[..1], &hi[..1]), |x| vec![0.1 * x[0] + resp.dt])?;
     let (theta, tau, f) = if r.f < 0.8 * pure.f { (r.x[0], r.x[1].exp(), r.f) } else { (pure.x[0], 0.0, pure.f) };
     let gain = fit_gain(resp, |t| shape_integrating(t - theta, tau)).0;
     Ok(summary(resp, Model::Integrating(Ipdt { gain, tau, theta }), f))

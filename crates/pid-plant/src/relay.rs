@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 use crate::closed_loop::{ClosedLoop, DIVERGENCE_BOUND};
 use crate::error::{PlantError, Result};
 use crate::gains::Gains;
-use crate::identify::{Fit, Model, SEARCH, fit_summary, rank_fits, shape_integrating, shape_lag};
+use crate::identify::{Fit, Model, SEARCH, fit_search, fit_summary, rank_fits, shape_integrating, shape_lag};
 use crate::optimum::nelder_mead;
 use crate::plant::Plant;
 use crate::saturation::Saturation;
@@ -637,7 +637,12 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
                 out = Some((r.f, r.x));
             }
         }
-        out.ok_or(PlantError::InvalidParameter { name: "fit starts", value: 0.0, expected: "at least one" })
+        let (f0, x) =
+            out.ok_or(PlantError::InvalidParameter { name: "fit starts", value: 0.0, expected: "at least one" })?;
+        // The best start's answer searched again from fresh simplices (a search can collapse onto
+        // a face of the box; see `fit_search`).
+        let r = fit_search(&mut *f, (&x, step), (lo, hi), |_| step.to_vec())?;
+        Ok::<_, PlantError>(if r.f < f0 { (r.f, r.x) } else { (f0, x) })
     };
     // FOPDT K e^{−θs}/(τs + 1), x = [θ, ln τ]: from the point (Ku, ωu) for a range of κ.
     let starts: Vec<Vec<f64>> = [0.05, 0.2, 0.5, 0.8]

@@ -145,6 +145,35 @@ fn identification_recovers_the_models_it_fits() {
     );
 }
 
+/// A least-squares fit is at least as good as the truth: on noisy bump tests of lag-dominant
+/// plants with a one-sample dead time (where a search in a box can collapse onto `θ = 0`), the
+/// FOPDT fit's squared error is never above the true model's, computed here by hand, its dead
+/// time is within four Cramér–Rao standard deviations of the true one, and the SOPDT fit's error
+/// is never above the FOPDT fit's.
+#[test]
+fn the_fopdt_fit_is_never_worse_than_the_truth_on_noisy_lag_dominant_plants() {
+    // (τ, Δt, samples, the dead time's Cramér–Rao standard deviation for σ = 1 % of K·step,
+    // computed from the Fisher information of (K, τ, θ) over the record).
+    for (tau, dt, n, sd_theta) in [(100.0, 1.0, 2020, 0.20), (30.0, 0.5, 1240, 0.079)] {
+        let g = TransferFunction::fopdt(1.0, tau, 1.0).unwrap();
+        let clean = DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let truth: Vec<f64> =
+            (0..n).map(|k| Model::Fopdt(Fopdt { gain: 1.0, tau, theta: 1.0 }).step_response(k as f64 * dt)).collect();
+        for seed in 0..12 {
+            let mut y = bump(&mut MeasurementNoise::new(clean.clone(), 0.01, seed).unwrap(), 1.0, n);
+            let fit = pid_plant::identify::fit_fopdt(&StepResponse::new(dt, 1.0, y.clone()).unwrap()).unwrap();
+            let Model::Fopdt(m) = fit.model else { panic!("{fit:?}") };
+            let sse_fit = fit.rmse.powi(2) * n as f64;
+            let sse_truth: f64 = y.iter().zip(&truth).map(|(y, t)| (y - t).powi(2)).sum();
+            assert!(sse_fit <= sse_truth * (1.0 + 1e-9), "τ = {tau}, seed {seed}: {sse_fit} > {sse_truth} at {m:?}");
+            assert!((m.theta - 1.0).abs() < 4.0 * sd_theta, "τ = {tau}, seed {seed}: {m:?}");
+            // The SOPDT contains the FOPDT (τ₂ = 0): its fit is never worse.
+            let sopdt = fit_sopdt(&StepResponse::new(dt, 1.0, y).unwrap()).unwrap();
+            assert!(sopdt.rmse <= fit.rmse * (1.0 + 1e-9), "τ = {tau}, seed {seed}: {sopdt:?} against {fit:?}");
+        }
+    }
+}
+
 #[test]
 fn bump_data_read_from_columns_is_checked() {
     let t: Vec<f64> = (0..30).map(f64::from).collect();

@@ -87,8 +87,9 @@ pub struct OutsideFamily {
     pub range: [f64; 2],
 }
 
-/// Samples at rest, input 0, averaged into the bump test's baseline before the step.
-pub const REST_SAMPLES: usize = 8;
+/// Samples at rest, input 0, averaged into the bump test's baseline before the step (the same
+/// as [`pid_plant::autotune`]'s, [`pid_plant::identify::REST_SAMPLES`]).
+pub const REST_SAMPLES: usize = pid_plant::identify::REST_SAMPLES;
 
 /// How far past the training range a feature may go before it is reported.
 const ENVELOPE_MARGIN: f64 = 0.02;
