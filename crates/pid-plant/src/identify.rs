@@ -113,6 +113,11 @@ impl StepResponse {
     pub fn y(&self) -> &[f64] {
         &self.y
     }
+    /// A squared error that is an exact fit of this record: `10⁻¹²·Σ y²`.
+    fn negligible(&self) -> f64 {
+        1e-12 * self.y.iter().map(|y| y * y).sum::<f64>()
+    }
+
     fn duration(&self) -> f64 {
         self.dt * (self.y.len() - 1) as f64
     }
@@ -246,7 +251,9 @@ const RESTARTS: usize = 4;
 
 /// A least-squares fit's search: [`nelder_mead`] with [`SEARCH`] from `x0` with `step`, then
 /// restarted from its answer `x` with a fresh simplex of `restart(x)` while a restart lowers the
-/// error by more than a relative 10⁻⁹ (at most [`RESTARTS`] times).
+/// error by more than a relative 10⁻⁹ and more than `negligible` (at most [`RESTARTS`] times);
+/// not at all when the first answer's error is at most `negligible` (an exact fit, as on
+/// noise-free data, where each restart would only refine digits at full cost).
 ///
 /// A Nelder–Mead in a box can collapse onto a face: once every vertex has been projected onto
 /// `θ = 0`, no later step leaves it, and the search ends at a dead time of zero however much the
@@ -259,12 +266,16 @@ pub(crate) fn fit_search(
     (x0, step): (&[f64], &[f64]),
     (lo, hi): (&[f64], &[f64]),
     restart: impl Fn(&[f64]) -> Vec<f64>,
+    negligible: f64,
 ) -> Result<crate::optimum::NelderMeadResult> {
     let mut best = nelder_mead(&mut f, x0, step, lo, hi, SEARCH)?;
+    if best.f <= negligible {
+        return Ok(best);
+    }
     for _ in 0..RESTARTS {
         let mut next = nelder_mead(&mut f, &best.x, &restart(&best.x), lo, hi, SEARCH)?;
         next.evaluations += best.evaluations;
-        let improved = next.f < best.f - 1e-9 * best.f.abs();
+        let improved = next.f < best.f - (1e-9 * best.f.abs()).max(negligible);
         if next.f < best.f {
             best = next;
         } else {
@@ -356,7 +367,7 @@ pub fn fit_fopdt(resp: &StepResponse) -> Result<Fit> {
     let x0 = [theta0.min(hi[0]), tau0.max(resp.dt / 10.0).ln().clamp(lo[1], hi[1])];
     // Restarts step a tenth of the model's time scale θ + τ.
     let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp()) + resp.dt, 0.3];
-    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart)?;
+    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart, resp.negligible())?;
     let (theta, tau) = (r.x[0], r.x[1].exp());
     let gain = fit_gain(resp, |t| shape_lag(t - theta, tau, 0.0)).0;
     Ok(summary(resp, Model::Fopdt(Fopdt { gain, tau, theta }), r.f))
@@ -364,12 +375,18 @@ pub fn fit_fopdt(resp: &StepResponse) -> Result<Fit> {
 
 /// Fits `K e^{−θs}/((τ₁s + 1)(τ₂s + 1))`, `τ₁ ≥ τ₂`, starting from the FOPDT fit.
 pub fn fit_sopdt(resp: &StepResponse) -> Result<Fit> {
-    let t_end = resp.duration();
     let Model::Fopdt(f) = fit_fopdt(resp)?.model else { unreachable!("fit_fopdt returns a FOPDT") };
+    fit_sopdt_from(resp, f)
+}
+
+/// [`fit_sopdt`] from the record's FOPDT fit `f`.
+fn fit_sopdt_from(resp: &StepResponse, f: Fopdt) -> Result<Fit> {
+    let t_end = resp.duration();
     // x = [θ, ln τ₁, r] with τ₂ = r τ₁.
     let sse = |x: &[f64]| fit_gain(resp, |t| shape_lag(t - x[0], x[1].exp(), x[2] * x[1].exp())).1;
     let lo = [0.0, (resp.dt / 20.0).ln(), 0.0];
     let hi = [0.5 * t_end, (5.0 * t_end).ln(), 1.0];
+    let step = [0.05 * t_end.max(resp.dt), 0.2, 0.2];
     let mut best: Option<(f64, Vec<f64>)> = None;
     // `r = 0` starts at the FOPDT fit itself, an SOPDT with `τ₂ = 0`: the SOPDT's error is never
     // above the FOPDT's, as the nesting of the models demands (without it, a search that had
@@ -378,13 +395,16 @@ pub fn fit_sopdt(resp: &StepResponse) -> Result<Fit> {
         // Split the FOPDT's lag and part of its delay between the two time constants.
         let t1 = (f.tau / (1.0 + r0 / 2.0)).max(resp.dt / 10.0);
         let x0 = [(f.theta - r0 * t1 / 2.0).clamp(0.0, hi[0]), t1.ln().clamp(lo[1], hi[1]), r0];
-        let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp() * (1.0 + x[2])) + resp.dt, 0.2, 0.2];
-        let r = fit_search(sse, (&x0, &[0.05 * t_end.max(resp.dt), 0.2, 0.2]), (&lo, &hi), restart)?;
+        let r = nelder_mead(sse, &x0, &step, &lo, &hi, SEARCH)?;
         if best.as_ref().is_none_or(|b| r.f < b.0) {
             best = Some((r.f, r.x));
         }
     }
-    let (f_best, x) = best.unwrap_or((f64::INFINITY, vec![f.theta, f.tau.ln(), 0.0]));
+    let (f0, x0) = best.unwrap_or((f64::INFINITY, vec![f.theta, f.tau.ln(), 0.0]));
+    // The best start searched again from fresh simplices of the model's time scale.
+    let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp() * (1.0 + x[2])) + resp.dt, 0.2, 0.2];
+    let r = fit_search(sse, (&x0, &restart(&x0)), (&lo, &hi), restart, resp.negligible())?;
+    let (f_best, x) = if r.f < f0 { (r.f, r.x) } else { (f0, x0) };
     let (theta, tau1, tau2) = (x[0], x[1].exp(), x[2] * x[1].exp());
     let gain = fit_gain(resp, |t| shape_lag(t - theta, tau1, tau2)).0;
     Ok(summary(resp, Model::Sopdt(Sopdt { gain, tau1, tau2, theta }), f_best))
@@ -403,13 +423,14 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
     let hi = [0.5 * t_end, (5.0 * t_end).ln()];
     let x0 = [0.5 * l, (0.5 * l).max(resp.dt / 10.0).ln().clamp(lo[1], hi[1])];
     let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp()) + resp.dt, 0.3];
-    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart)?;
+    let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart, resp.negligible())?;
     // The pure integrator with delay K' e^{−Ls}/s: with noise the lag and the delay trade off
     // against each other, and the simpler model (all of L = θ + τ as delay, which the rules
     // treat conservatively) is kept unless the lag explains a fifth of its error.
     let sse_pure = |x: &[f64]| fit_gain(resp, |t| shape_integrating(t - x[0], 0.0)).1;
     let (x0, step) = ([l.min(hi[0])], [0.1 * t_end.max(resp.dt)]);
-    let pure = fit_search(sse_pure, (&x0, &step), (&lo[..1], &hi[..1]), |x| vec![0.1 * x[0] + resp.dt])?;
+    let restart = |x: &[f64]| vec![0.1 * x[0] + resp.dt];
+    let pure = fit_search(sse_pure, (&x0, &step), (&lo[..1], &hi[..1]), restart, resp.negligible())?;
     let (theta, tau, f) = if r.f < 0.8 * pure.f { (r.x[0], r.x[1].exp(), r.f) } else { (pure.x[0], 0.0, pure.f) };
     let gain = fit_gain(resp, |t| shape_integrating(t - theta, tau)).0;
     Ok(summary(resp, Model::Integrating(Ipdt { gain, tau, theta }), f))
@@ -429,7 +450,9 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
 /// # Ok::<(), pid_plant::PlantError>(())
 /// ```
 pub fn identify(resp: &StepResponse) -> Result<Vec<Fit>> {
-    Ok(rank_fits(fit_fopdt(resp)?, fit_sopdt(resp)?, fit_integrating(resp)?))
+    let fopdt = fit_fopdt(resp)?;
+    let Model::Fopdt(f) = fopdt.model else { unreachable!("fit_fopdt returns a FOPDT") };
+    Ok(rank_fits(fopdt, fit_sopdt_from(resp, f)?, fit_integrating(resp)?))
 }
 
 /// The FOPDT, SOPDT and integrating fits of one record, best first by [`identify`]'s rule.

@@ -641,7 +641,8 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
             out.ok_or(PlantError::InvalidParameter { name: "fit starts", value: 0.0, expected: "at least one" })?;
         // The best start's answer searched again from fresh simplices (a search can collapse onto
         // a face of the box; see `fit_search`).
-        let r = fit_search(&mut *f, (&x, step), (lo, hi), |_| step.to_vec())?;
+        let negligible = 1e-12 * rec.y.iter().map(|y| y * y).sum::<f64>();
+        let r = fit_search(&mut *f, (&x, step), (lo, hi), |_| step.to_vec(), negligible)?;
         Ok::<_, PlantError>(if r.f < f0 { (r.f, r.x) } else { (f0, x) })
     };
     // FOPDT K e^{−θs}/(τs + 1), x = [θ, ln τ]: from the point (Ku, ωu) for a range of κ.
