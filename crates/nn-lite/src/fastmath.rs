@@ -60,7 +60,8 @@ const BLOCK: usize = 16;
 /// [`tanh`]'s operations in blocks of [`BLOCK`] elements, every stage over the whole block before
 /// the next, so the same bits as [`tanh`].
 pub(crate) fn tanh_slice(z: &[f64], a: &mut [f64]) {
-    crate::dense::arch().dispatch(TanhSlice { z, a });
+    let n = z.len().min(a.len());
+    crate::dense::arch().dispatch(TanhSlice { z: &z[..n], a: &mut a[..n] });
 }
 
 /// [`tanh_slice`] as a pulp operation: `with_simd` and everything it calls are inlined into the
@@ -181,6 +182,11 @@ mod tests {
                 assert_eq!(a.to_bits(), tanh(*z).to_bits(), "{z} at length {len}");
             }
         }
+        // Slices of different lengths: the first `min` elements, the rest of the output untouched.
+        let mut out = vec![7.0; 40];
+        tanh_slice(&values[..20], &mut out);
+        assert!(out[..20].iter().zip(&values).all(|(a, z)| a.to_bits() == tanh(*z).to_bits()));
+        assert!(out[20..].iter().all(|&a| a == 7.0));
     }
 
     #[test]

@@ -392,9 +392,14 @@ fn fit_sopdt_from(resp: &StepResponse, f: Fopdt) -> Result<Fit> {
     // above the FOPDT's, as the nesting of the models demands (without it, a search that had
     // turned the delay into a small lag, `θ = 0`, could end worse than the FOPDT fit).
     for r0 in [0.0, 0.1, 0.4, 0.9] {
-        // Split the FOPDT's lag and part of its delay between the two time constants.
-        let t1 = (f.tau / (1.0 + r0 / 2.0)).max(resp.dt / 10.0);
-        let x0 = [(f.theta - r0 * t1 / 2.0).clamp(0.0, hi[0]), t1.ln().clamp(lo[1], hi[1]), r0];
+        // Split the FOPDT's lag and part of its delay between the two time constants (for
+        // `r = 0`, exactly the FOPDT fit's point, which lies in this box too).
+        let x0 = if r0 == 0.0 {
+            [f.theta, f.tau.ln(), 0.0]
+        } else {
+            let t1 = (f.tau / (1.0 + r0 / 2.0)).max(resp.dt / 10.0);
+            [(f.theta - r0 * t1 / 2.0).clamp(0.0, hi[0]), t1.ln().clamp(lo[1], hi[1]), r0]
+        };
         let r = nelder_mead(sse, &x0, &step, &lo, &hi, SEARCH)?;
         if best.as_ref().is_none_or(|b| r.f < b.0) {
             best = Some((r.f, r.x));

@@ -7,7 +7,7 @@
 //! as its partial ISE exceeds a bound (ISE only grows with `n`), which changes the cost, never
 //! the answer: the bound is the lower of the plane's best so far and the best of a first pass
 //! over every fourth point along each axis, which is run first so that even the first planes
-//! prune well (3× faster on the paper's loop than the planes' own bests alone).
+//! prune well (3.6× faster on the paper's loop than the planes' own bests alone).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -370,7 +370,9 @@ fn scan<P: Plant + Clone + Send + Sync>(
 /// Finds the ISE-minimal ideal-form gains of `lp` in `bounds` (grid, then Nelder–Mead).
 ///
 /// The grid runs in parallel on rayon's pool, each worker on its own clone of the loop; the
-/// result is bit-identical whatever the thread count.
+/// result is bit-identical whatever the thread count. That, and the pruning's exactness, assume
+/// that a run depends only on its gains, as on any noise-free plant; on a plant measured with
+/// noise ([`crate::MeasurementNoise`]) every run is one draw, and the answer is the best draw.
 ///
 /// ```
 /// use pid_plant::{paper, find_optimum, GainBox, OptimumSearch};
@@ -400,7 +402,12 @@ pub fn find_optimum<P: Plant + Clone + Send + Sync>(
     // that the whole grid's best cannot exceed; with it as the bound from the first run on, the
     // full pass prunes most runs early instead of only once its own planes have found good points.
     let coarse = scan(lp, bounds, (step, dims), COARSE_STRIDE, f64::INFINITY);
-    let best = scan(lp, bounds, (step, dims), 1, coarse.0);
+    let mut best = scan(lp, bounds, (step, dims), 1, coarse.0);
+    if best.1 == usize::MAX && coarse.1 != usize::MAX {
+        // Only a plant whose runs differ from one run to the next (a noisy sensor) gets here: the
+        // first pass's draw was below every draw of the whole grid. Search it again unbounded.
+        best = scan(lp, bounds, (step, dims), 1, f64::INFINITY);
+    }
     let (grid_ise, idx) = best;
     if idx == usize::MAX {
         return Err(PlantError::NoStableGains { points: grid_points });

@@ -664,8 +664,9 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
     let (theta, tau) = (fx[0], fx[1].exp());
     let gain = rec.fit_gain(|t| shape_lag(t - theta, tau, 0.0), &mut buf).0;
     let fopdt = fit_summary(&rec.y, Model::Fopdt(Fopdt { gain, tau, theta }), f_sse);
-    // SOPDT, x = [θ, ln τ₁, τ₂/τ₁], from the FOPDT fit as a bump test's is.
-    let starts: Vec<Vec<f64>> = [0.1, 0.4, 0.9]
+    // SOPDT, x = [θ, ln τ₁, τ₂/τ₁], from the FOPDT fit as a bump test's is: `r = 0` is the FOPDT
+    // fit itself, so the SOPDT's error is never above the FOPDT's.
+    let starts: Vec<Vec<f64>> = [0.0, 0.1, 0.4, 0.9]
         .iter()
         .map(|&r0: &f64| {
             let t1 = tau / (1.0 + r0 / 2.0);

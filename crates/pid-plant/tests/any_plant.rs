@@ -160,7 +160,7 @@ fn the_fopdt_fit_is_never_worse_than_the_truth_on_noisy_lag_dominant_plants() {
         let truth: Vec<f64> =
             (0..n).map(|k| Model::Fopdt(Fopdt { gain: 1.0, tau, theta: 1.0 }).step_response(k as f64 * dt)).collect();
         for seed in 0..12 {
-            let mut y = bump(&mut MeasurementNoise::new(clean.clone(), 0.01, seed).unwrap(), 1.0, n);
+            let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.01, seed).unwrap(), 1.0, n);
             let fit = pid_plant::identify::fit_fopdt(&StepResponse::new(dt, 1.0, y.clone()).unwrap()).unwrap();
             let Model::Fopdt(m) = fit.model else { panic!("{fit:?}") };
             let sse_fit = fit.rmse.powi(2) * n as f64;

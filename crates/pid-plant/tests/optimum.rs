@@ -99,3 +99,23 @@ fn pruned_grid_is_exact_on_another_loop() {
     assert_eq!(opt.grid_ise.to_bits(), best.0.to_bits());
     assert_eq!(opt.grid_gains, bounds.gains(best.1).unwrap());
 }
+
+/// On a plant measured with noise every run is one draw: the search still answers (the best
+/// draw), however the first pass's bound compares with the grid's draws.
+#[test]
+fn a_noisy_plant_still_gets_an_answer() {
+    let lp = paper::closed_loop().unwrap();
+    for sigma in [0.01, 0.5] {
+        let noisy = ClosedLoop::new(
+            MeasurementNoise::new(lp.plant().clone(), sigma, 11).unwrap(),
+            lp.actuator(),
+            lp.options(),
+            lp.setpoint().clone(),
+            lp.horizon(),
+        )
+        .unwrap();
+        let opt = find_optimum(&noisy, &paper::case_i_box(), &OptimumSearch { grid: Grid::Points(2000), refine: None })
+            .unwrap();
+        assert!(opt.grid_ise.is_finite() && opt.grid_ise > 0.0, "{opt:?}");
+    }
+}
