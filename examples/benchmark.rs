@@ -12,9 +12,10 @@
 //! test is not counted either), and of EMTD3 (the preset tuned on the paper's loop, 1000 runs). Identification
 //! is checked separately: the rules from a model identified on a bump test with 1 % measurement
 //! noise (Gaussian, σ = 1 % of the output's change five residence times after the step), against
-//! the same rules from the true plant (`"identified_rules"`: ISE ratio of the two). The relay
-//! test (`"relay"`, the loop's default `RelayOptions::for_loop`) is checked against the plant's
-//! exact ultimate point: the describing function's and the refined `Ku`, `Tu`; the rules from
+//! the same rules from the true plant (`"identified_rules"`: ISE ratio of the two) and from the
+//! models fitted to the same bump test without noise (`"identified_rules_vs_noise_free_fit"`).
+//! The relay test (`"relay"`, the loop's default `RelayOptions::for_loop`) is checked against the
+//! plant's exact ultimate point: the describing function's and the refined `Ku`, `Tu`; the rules from
 //! the exact ultimate point are among `"rules"` (`zn_ultimate`, `tyreus_luyben`,
 //! `amigo_ultimate`). `"autotune_noisy"` and `"autotune_relay_noisy"`: `autotune` with every
 //! experiment (the bump or relay test and each closed-loop run) measured with the same 1 %
@@ -63,6 +64,9 @@ struct Row {
     emtd3: f64,
     identified_model: String,
     identified_rules: BTreeMap<String, Option<f64>>,
+    /// Each rule's ISE from the noisy bump test's models over its ISE from the models `identify`
+    /// fits to the same bump test without noise: what the noise costs the identification.
+    identified_rules_vs_noise_free_fit: BTreeMap<String, Option<f64>>,
     /// `autotune` with every experiment measured with the 1 % noise, its answer's ratio on the
     /// noise-free loop, from a bump test …
     autotune_noisy: BTreeMap<String, f64>,
@@ -282,15 +286,21 @@ fn plant_row(seed: u64, p: &benchmark::BenchmarkPlant) -> Result<Row, LabError> 
         let r = autotune(&mut with_noise(&lp, scale, 3000 + seed)?, &b, &AutotuneOptions::relay(relay, n))?;
         autotune_relay_noisy.insert(n.to_string(), ratio(r.best.gains, &mut lp, &mut traj));
     }
+    let clean_fits = identify(&StepResponse::new(lp.dt(), bump, y.clone())?)?;
     let mut identified_rules = BTreeMap::new();
+    let mut identified_rules_vs_noise_free_fit = BTreeMap::new();
     for rule in Rule::ALL {
-        let g = model_for_rule(&fits, rule, lp.dt()).and_then(|m| rule.gains(&m));
-        let r = g.ok().and_then(|g| b.gains(g.to_array()).ok()).map(|g| ratio(g, &mut lp, &mut traj));
-        let rel = match (r, rule_ise.get(rule.name()).copied().flatten()) {
+        let mut from = |fits: &[pid_plant::identify::Fit]| {
+            let g = model_for_rule(fits, rule, lp.dt()).and_then(|m| rule.gains(&m));
+            g.ok().and_then(|g| b.gains(g.to_array()).ok()).map(|g| ratio(g, &mut lp, &mut traj))
+        };
+        let (r, clean) = (from(&fits), from(&clean_fits));
+        let rel = |t: Option<f64>| match (r, t) {
             (Some(r), Some(t)) => Some(r / t),
             _ => None,
         };
-        identified_rules.insert(rule.name().to_string(), rel);
+        identified_rules.insert(rule.name().to_string(), rel(rule_ise.get(rule.name()).copied().flatten()));
+        identified_rules_vs_noise_free_fit.insert(rule.name().to_string(), rel(clean));
     }
     Ok(Row {
         name: p.name.clone(),
@@ -304,6 +314,7 @@ fn plant_row(seed: u64, p: &benchmark::BenchmarkPlant) -> Result<Row, LabError> 
         emtd3: rl.ise / opt.ise,
         identified_model: fits[0].model.name().into(),
         identified_rules,
+        identified_rules_vs_noise_free_fit,
         autotune_noisy,
         autotune_relay_noisy,
     })
