@@ -274,7 +274,8 @@ impl Default for OptimumSearch {
     }
 }
 
-/// The most grid points [`find_optimum`] runs (about 4 minutes on one core for the paper's loop).
+/// The most grid points [`find_optimum`] runs (16 s on one core of a 2-vCPU Xeon for the paper's
+/// plant in the command line's default box).
 pub const MAX_GRID_POINTS: usize = 200_000_000;
 
 /// The best gains in a box.
