@@ -252,8 +252,9 @@ const RESTARTS: usize = 4;
 /// A least-squares fit's search: [`nelder_mead`] with [`SEARCH`] from `x0` with `step`, then
 /// restarted from its answer `x` with a fresh simplex of `restart(x)` while a restart lowers the
 /// error by more than a relative 10⁻⁹ and more than `negligible` (at most [`RESTARTS`] times);
-/// not at all when the first answer's error is at most `negligible` (an exact fit, as on
-/// noise-free data, where each restart would only refine digits at full cost).
+/// not at all when the first answer's error is at most `negligible` (an exact fit, as on a
+/// noise-free record of a plant the model contains, where each restart would only refine
+/// digits at full cost).
 ///
 /// A Nelder–Mead in a box can collapse onto a face: once every vertex has been projected onto
 /// `θ = 0`, no later step leaves it, and the search ends at a dead time of zero however much the
