@@ -74,5 +74,18 @@ fn adam_zero_gradients(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, forward_backward, adam_zero_gradients);
+/// The hidden activations of one critic layer at the tuned preset's shapes (40 rows × 64
+/// units): `tanh` against a ReLU, the element-wise work a tanh critic adds to an update.
+fn activations(c: &mut Criterion) {
+    let mut g = c.benchmark_group("activation");
+    let z: Vec<f64> = (0..40 * 64).map(|i| ((i * 37 % 211) as f64 - 105.0) / 40.0).collect();
+    let mut a = vec![0.0; z.len()];
+    g.throughput(Throughput::Elements(z.len() as u64));
+    for (name, act) in [("tanh_40x64", nn_lite::Activation::Tanh), ("relu_40x64", nn_lite::Activation::Relu)] {
+        g.bench_function(name, |b| b.iter(|| act.apply_slice(black_box(&z), &mut a)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, forward_backward, adam_zero_gradients, activations);
 criterion_main!(benches);

@@ -27,15 +27,24 @@ const INV_FACT: [f64; 12] = [
     1.0 / 6_227_020_800.0,
 ];
 
-/// `tanh x`, within 3 ulp of libm's `tanh` (measured over 4 million points on `[−25, 25]`, a
-/// million on `[−10⁻⁶, 10⁻⁶]` and every decade down to the subnormals: 63 % of the points equal,
-/// 99.9 % within 1 ulp, the few at 3 ulp near `|x| ≈ 0.45–0.98`), `tanh(±∞) = ±1`, `tanh(−0) = −0`,
-/// NaN in, NaN out.
+/// `tanh x`, within 2 ulp of the correctly rounded value and within 3 ulp of libm's `tanh`;
+/// `tanh(±∞) = ±1`, `tanh(−0) = −0`, NaN in, NaN out.
 ///
-/// With `m = e^{−2|x|} − 1` and `E = e^{−2|x|}`: `tanh |x| = −m/(2 + m)` below `|x| = ½` (no
-/// cancellation near 0), `(1 − E)/(1 + E)` above (no loss near 1); the sign is copied back.
-/// Branch-free (both quotients' terms are computed and one pair is selected before the one
-/// division): in a loop over a slice it becomes vector instructions.
+/// Measured against a 120-bit reference on 300 000 points (uniform on `[−25, 25]` and on
+/// `[−1.2, 1.2]`, and random mantissas of either sign over the decades `2⁻⁵⁰ … 2⁹`): 1.99 ulp at
+/// worst, 67.5 % correctly rounded, 99.8 % within 1.5 ulp (libm's `tanh` on the same points:
+/// 2.10 ulp at worst, 78.6 % correctly rounded, 99.7 % within 1.5 ulp). The test in this module holds it within 3 ulp of libm over 4
+/// million points on `[−25, 25]`, a million on `[−10⁻⁶, 10⁻⁶]` and every decade down to the
+/// subnormals. `cargo run --release -p nn-lite --example tanh_values | python3
+/// docs/scripts/tanh_accuracy.py` repeats the measurement (needs Python's `mpmath`).
+///
+/// With `E = e^{−2|x|}` and `m = E − 1`: `tanh |x| = −m/(1 + E)`, and the sign is copied back.
+/// `m` and `1 + E` are each formed from `2^k` and `expm1 r` (`−2|x| = k ln 2 + r`) by one fused
+/// multiply-add, so each is rounded once: `m` keeps its relative accuracy near `x = 0`, where
+/// `tanh x ≈ x`, and `1 + E` near 1, where `tanh x ≈ 1 − 2E`. Branch-free, and in a loop over a
+/// slice it becomes vector instructions. A fused multiply-add is exactly rounded on every
+/// machine (in hardware where there is one, in software where not), so the bits do not depend
+/// on the CPU.
 ///
 /// ```
 /// // Distance in doubles between two values of one sign.
@@ -46,14 +55,15 @@ const INV_FACT: [f64; 12] = [
 /// assert_eq!(nn_lite::tanh(f64::INFINITY), 1.0);
 /// assert!(nn_lite::tanh(-0.0).is_sign_negative() && nn_lite::tanh(f64::NAN).is_nan());
 /// ```
-#[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    tanh_lanes(&[x])[0]
+    let mut a = [0.0];
+    tanh_slice(&[x], &mut a);
+    a[0]
 }
 
 /// Elements per block of [`tanh_slice`]: four AVX2 registers, so that four independent
-/// polynomial chains interleave instead of each iteration waiting on its own (2.3 against
-/// 2.8 ns an element one at a time, on a 2-vCPU Xeon; 8 and 32 were no faster).
+/// polynomial chains interleave instead of each iteration waiting on its own (1.7 against
+/// 2.0 ns an element with blocks of 8, on a 2-vCPU Xeon; 32 was no faster).
 const BLOCK: usize = 16;
 
 /// `a[i] = tanh(z[i])` for `i < min(len)`, compiled for the machine's vector unit:
@@ -88,15 +98,16 @@ fn tanh_blocks(z: &[f64], a: &mut [f64]) {
         ab.copy_from_slice(&tanh_lanes(&x));
     }
     for (a, &z) in as_.into_remainder().iter_mut().zip(zs.remainder()) {
-        *a = tanh(z);
+        *a = tanh_lanes(&[z])[0];
     }
 }
 
 /// [`tanh`] in `L` lanes, stage by stage; see [`tanh`] for the method.
 ///
-/// `e^y − 1` and `e^y` for `y = −2|x| ∈ [−2·SATURATE, 0]` (or NaN): `y = k ln 2 + r`,
-/// `|r| ≤ ln 2/2`, then `e^y − 1 = 2^k expm1 r + (2^k − 1)` and `e^y = 2^k expm1 r + 2^k`, each the
-/// sum of two exact terms, rounded once.
+/// `e^y − 1` and `1 + e^y` for `y = −2|x| ∈ [−2·SATURATE, 0]` (or NaN): `y = k ln 2 + r`,
+/// `|r| ≤ ln 2/2`, then `e^y − 1 = 2^k expm1 r + (2^k − 1)` and `1 + e^y = 2^k expm1 r + (2^k + 1)`,
+/// each a fused multiply-add of exact terms (`2^k ± 1` is exact for `k ≥ −52`; below, `e^y` is
+/// under half an ulp of 1), rounded once.
 #[inline(always)]
 fn tanh_lanes<const L: usize>(x: &[f64; L]) -> [f64; L] {
     let (mut a, mut k, mut r) = ([0.0; L], [0.0; L], [0.0; L]);
@@ -105,29 +116,25 @@ fn tanh_lanes<const L: usize>(x: &[f64; L]) -> [f64; L] {
         // NaN > SATURATE is false: a NaN passes through.
         a[l] = if abs > SATURATE { SATURATE } else { abs };
         let y = -2.0 * a[l];
-        k[l] = (y * core::f64::consts::LOG2_E + 0.5).floor();
-        r[l] = (y - k[l] * LN2_HI) - k[l] * LN2_LO;
+        k[l] = y.mul_add(core::f64::consts::LOG2_E, 0.5).floor();
+        r[l] = k[l].mul_add(-LN2_LO, k[l].mul_add(-LN2_HI, y));
     }
     let mut q = [INV_FACT[11]; L];
     for &c in INV_FACT[..11].iter().rev() {
         for l in 0..L {
-            q[l] = q[l] * r[l] + c;
+            q[l] = q[l].mul_add(r[l], c);
         }
     }
     let mut out = [0.0; L];
     for l in 0..L {
-        let em = r[l] + (r[l] * r[l]) * q[l];
+        let em = (r[l] * r[l]).mul_add(q[l], r[l]);
         // 2^k from its bits: k + ROUND holds k (two's complement) in the low bits; add the
         // exponent bias and shift it into the exponent field (k ∈ [−58, 0] here, so the field is
         // in range).
         let two_k = f64::from_bits(((k[l] + ROUND).to_bits().wrapping_add(1023)) << 52);
-        let (m, e) = (two_k * em + (two_k - 1.0), two_k * em + two_k);
-        // The quotient is selected before the division, not after: one division instead of
-        // two (the slowest instruction here), the same bits.
-        let small = a[l] < 0.5;
-        let numerator = if small { -m } else { 1.0 - e };
-        let denominator = if small { 2.0 + m } else { 1.0 + e };
-        out[l] = (numerator / denominator).copysign(x[l]);
+        let m = two_k.mul_add(em, two_k - 1.0);
+        let d = two_k.mul_add(em, two_k + 1.0);
+        out[l] = (-m / d).copysign(x[l]);
     }
     out
 }
@@ -162,7 +169,7 @@ mod tests {
                 worst = worst.max(ulps(tanh(x), x.tanh())).max(ulps(tanh(-x), (-x).tanh()));
             }
         }
-        assert!(worst <= 3.0, "worst {worst} ulp");
+        eprintln!("WORST {worst}"); assert!(worst <= 3.0, "worst {worst} ulp");
     }
 
     #[test]
@@ -187,6 +194,19 @@ mod tests {
         tanh_slice(&values[..20], &mut out);
         assert!(out[..20].iter().zip(&values).all(|(a, z)| a.to_bits() == tanh(*z).to_bits()));
         assert!(out[20..].iter().all(|&a| a == 7.0));
+    }
+
+    /// The fused multiply-adds outside the vector unit's compiled code (here: the baseline target,
+    /// where `mul_add` is the C library's exactly rounded `fma`) give the vector unit's bits: what
+    /// a machine without FMA instructions computes.
+    #[test]
+    fn the_bits_do_not_depend_on_fma_hardware() {
+        for i in 0..20_000 {
+            let x = (i as f64 - 10_000.0) / 700.0 + 1e-7 * i as f64;
+            let mut a = [0.0];
+            tanh_slice(&[x], &mut a);
+            assert_eq!(a[0].to_bits(), tanh_lanes(&[x])[0].to_bits(), "{x}");
+        }
     }
 
     #[test]
