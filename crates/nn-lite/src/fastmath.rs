@@ -169,7 +169,7 @@ mod tests {
                 worst = worst.max(ulps(tanh(x), x.tanh())).max(ulps(tanh(-x), (-x).tanh()));
             }
         }
-        eprintln!("WORST {worst}"); assert!(worst <= 3.0, "worst {worst} ulp");
+        assert!(worst <= 3.0, "worst {worst} ulp");
     }
 
     #[test]
