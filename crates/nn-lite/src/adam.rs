@@ -169,17 +169,23 @@ impl Adam {
     pub fn step(&mut self, params: &mut [f64], grads: &[f64]) -> Result<()> {
         check_shape("Adam::step params", params.len(), 1, self.m.len(), 1)?;
         check_shape("Adam::step grads", grads.len(), 1, self.m.len(), 1)?;
-        let mut sq = 0.0;
-        for (index, &g) in grads.iter().enumerate() {
-            if !g.is_finite() {
-                return Err(NnError::NonFinite { context: "Adam gradient", index, value: g });
-            }
-            sq += g * g;
+        // Every gradient finite: an OR over the slice (vectorised; a loop that returns at the
+        // first bad entry is not), then the first bad entry's index only when there is one.
+        let all_finite = crate::dense::arch()
+            .dispatch(|| !grads.iter().fold(false, |bad, g| bad | !g.is_finite()));
+        if !all_finite {
+            let index = grads.iter().position(|g| !g.is_finite()).unwrap_or(0);
+            return Err(NnError::NonFinite { context: "Adam gradient", index, value: grads[index] });
         }
         let c = self.config;
+        // ‖g‖ only when clipping: a sum in order is a chain of dependent additions, as long as
+        // the vectorised update below.
         let scale = match c.max_grad_norm {
-            Some(max) if sq.sqrt() > max => max / (sq.sqrt() + 1e-6),
-            _ => 1.0,
+            Some(max) => {
+                let norm = grads.iter().fold(0.0, |sq, g| sq + g * g).sqrt();
+                if norm > max { max / (norm + 1e-6) } else { 1.0 }
+            }
+            None => 1.0,
         };
         self.t += 1;
         let t = self.t as i32;
