@@ -171,8 +171,7 @@ impl Adam {
         check_shape("Adam::step grads", grads.len(), 1, self.m.len(), 1)?;
         // Every gradient finite: an OR over the slice (vectorised; a loop that returns at the
         // first bad entry is not), then the first bad entry's index only when there is one.
-        let all_finite = crate::dense::arch()
-            .dispatch(|| !grads.iter().fold(false, |bad, g| bad | !g.is_finite()));
+        let all_finite = crate::dense::arch().dispatch(|| !grads.iter().fold(false, |bad, g| bad | !g.is_finite()));
         if !all_finite {
             let index = grads.iter().position(|g| !g.is_finite()).unwrap_or(0);
             return Err(NnError::NonFinite { context: "Adam gradient", index, value: grads[index] });

@@ -198,6 +198,8 @@ pub struct Fit {
     pub rmse: f64,
     /// `1 − SSE/SST`.
     pub r_squared: f64,
+    /// Samples of the record it was fitted to (`SSE = samples · rmse²`).
+    pub samples: usize,
 }
 
 /// The best gain for a shape: `argmin_K Σ (y − K step s)²`, and the residual sum of squares.
@@ -232,7 +234,7 @@ pub(crate) fn fit_summary(y: &[f64], model: Model, sse: f64) -> Fit {
     let n = y.len() as f64;
     let mean = y.iter().sum::<f64>() / n;
     let sst: f64 = y.iter().map(|y| (y - mean).powi(2)).sum();
-    Fit { model, rmse: (sse / n).sqrt(), r_squared: if sst > 0.0 { 1.0 - sse / sst } else { 0.0 } }
+    Fit { model, rmse: (sse / n).sqrt(), r_squared: if sst > 0.0 { 1.0 - sse / sst } else { 0.0 }, samples: y.len() }
 }
 
 /// Readings at rest a bump test averages for its baseline ([`crate::ClosedLoop::bump_test`]'s
@@ -468,9 +470,32 @@ pub(crate) fn rank_fits(f: Fit, s: Fit, i: Fit) -> Vec<Fit> {
     if integrating { vec![i, lag[0], lag[1]] } else { vec![lag[0], lag[1], i] }
 }
 
+/// The 99 % quantile of χ² with one degree of freedom: the SOPDT's second lag is taken as real
+/// when it lowers the residual sum of squares by more than this many noise variances (see
+/// [`model_for_rule`]).
+pub const LAG_SIGNIFICANCE: f64 = 6.63;
+
+/// Whether the SOPDT fit `s`'s second lag is supported by the record against the FOPDT fit `f`
+/// of the same record: the likelihood-ratio (F) test `(SSE_f − SSE_s) / (SSE_s/(n − 4)) >`
+/// [`LAG_SIGNIFICANCE`]. Under white noise and a FOPDT plant the statistic is at most χ²₁-distributed
+/// (`τ₂ = 0` is on the boundary, so it is zero half the time), so a FOPDT plant's noise is taken
+/// for a second lag in under 1 % of records; a noise-free record of a plant with a second lag
+/// passes however small the lag (`SSE_s` is then nearly 0).
+fn second_lag_supported(s: &Fit, f: &Fit) -> bool {
+    let n = s.samples.min(f.samples) as f64;
+    let (sse_s, sse_f) = (n * s.rmse * s.rmse, n * f.rmse * f.rmse);
+    n > 4.0 && sse_f - sse_s > LAG_SIGNIFICANCE * sse_s / (n - 4.0)
+}
+
 /// The model a classical rule should be computed from, among identified `fits` (best first):
-/// the integrating fit for every rule if it is the best; otherwise the SOPDT fit for SIMC (its
-/// derivative comes from `τ₂`) and the FOPDT fit for the first-order rules. A dead time below
+/// the integrating fit for every rule if it is the best; otherwise, for SIMC, the SOPDT fit (its
+/// derivative comes from `τ₂`) when its second lag is supported by the record — it lowers the
+/// squared error by more than the noise explains, [`LAG_SIGNIFICANCE`] — and the FOPDT fit (SIMC's
+/// PI) when it is not; the FOPDT fit for the first-order rules. The test matters on noisy
+/// records of lag-dominant plants: there the SOPDT can trade part of the dead time for a lag that
+/// fits the noise no worse, and SIMC's gain, which grows as `1/θ`, came out up to 6× too high
+/// from it (its ISE up to 9×: `docs/BENCHMARKS.md`). Unlike `identify`'s ranking (a 10 % lower error), the test does not
+/// change its answer when noise is added to a record whose second lag is real. A dead time below
 /// half a sampling interval is raised to `Δt/2`, the delay a sample-and-hold adds to a sampled
 /// loop (Skogestad's rule for digital control), so that the rules that divide by `θ` apply.
 ///
@@ -487,7 +512,13 @@ pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Resul
     let find = |name: &str| fits.iter().find(|f| f.model.name() == name).map(|f| f.model);
     let model = match (fits.first().map(|f| f.model), rule) {
         (Some(m @ Model::Integrating(_)), _) => Some(m),
-        (_, crate::tuning::Rule::Simc { .. }) => find("sopdt").or_else(|| find("fopdt")),
+        (_, crate::tuning::Rule::Simc { .. }) => {
+            let fit = |name: &str| fits.iter().find(|f| f.model.name() == name);
+            match (fit("sopdt"), fit("fopdt")) {
+                (Some(s), Some(f)) if !second_lag_supported(s, f) => Some(f.model),
+                _ => find("sopdt").or_else(|| find("fopdt")),
+            }
+        }
         _ => find("fopdt").or_else(|| find("sopdt")),
     }
     .ok_or(PlantError::InvalidParameter { name: "fits", value: 0.0, expected: "at least one identified model" })?;

@@ -174,6 +174,41 @@ fn the_fopdt_fit_is_never_worse_than_the_truth_on_noisy_lag_dominant_plants() {
     }
 }
 
+/// SIMC takes its model's second lag only when the record supports it: on noisy bump tests of
+/// a FOPDT plant (where the SOPDT fit can trade dead time for a lag that fits the noise) SIMC is
+/// computed from the FOPDT fit, and its gain stays within 25 % of the true model's (it was up to 6×
+/// from a SOPDT whose dead time had become a lag); on noisy bump tests of a plant with a real
+/// second lag it keeps the SOPDT, and with it the derivative.
+#[test]
+fn simc_takes_the_second_lag_only_when_the_record_supports_it() {
+    use pid_plant::identify::model_for_rule;
+    let simc = Rule::Simc { tau_c: None };
+    let cases = [
+        // (plant, Δt, samples, whether the second lag is real)
+        (TransferFunction::fopdt(1.0, 30.0, 1.0).unwrap(), 0.5, 1240, false),
+        (TransferFunction::fopdt(1.0, 10.0, 1.0).unwrap(), 0.1, 1300, false),
+        (tf(&[1.0], &[100.0, 20.0, 1.0], 1.0), 0.5, 600, true), // e^{−s}/(10s + 1)²
+    ];
+    for (g, dt, n, second_lag) in cases {
+        let truth = simc.gains(&g).unwrap();
+        let clean = DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        for seed in 0..20 {
+            let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.01, seed).unwrap(), 1.0, n);
+            let fits = identify(&StepResponse::new(dt, 1.0, y).unwrap()).unwrap();
+            let model = model_for_rule(&fits, simc, dt).unwrap();
+            let gains = simc.gains(&model).unwrap();
+            let lags = model.denominator().len() - 1;
+            assert_eq!(lags == 2, second_lag, "{g:?}, seed {seed}: {model:?} from {fits:?}");
+            // (Two equal lags are not resolved apart by a noisy record, so the SOPDT plant's
+            // gains vary more; its ISE does not: `docs/BENCHMARKS.md`.)
+            if !second_lag {
+                let off = gains.kp() / truth.kp() - 1.0;
+                assert!(off.abs() < 0.25, "{g:?}, seed {seed}: {gains:?} against {truth:?}");
+            }
+        }
+    }
+}
+
 #[test]
 fn bump_data_read_from_columns_is_checked() {
     let t: Vec<f64> = (0..30).map(f64::from).collect();
