@@ -16,9 +16,10 @@
 //!
 //! Per plant it prints the worst rule's ratio range over the draws and the fraction of draws in
 //! which every rule is within 5 % (either way), the FOPDT fit's dead time over the draws (mean and
-//! standard deviation) beside the Cramér–Rao standard deviation of `θ` (the least any unbiased
-//! estimator can reach from such a record, from the Fisher information of `(K, τ, θ)` at the
-//! noise-free FOPDT fit), and at the end the fraction of draws in which every plant passes.
+//! standard deviation) beside the Cramér–Rao standard deviation of `θ` (from the Fisher
+//! information of `(K, τ, θ)` at the noise-free FOPDT fit: the least any unbiased estimator can
+//! reach from such a record where the plant is a FOPDT, and only a scale where it is not), and at
+//! the end the number of draws in which every plant passes.
 
 use pid_plant::identify::{Fit, Model, StepResponse, identify, model_for_rule};
 use pid_plant::{Plant, Trajectory, benchmark, tuning::Rule};
@@ -77,12 +78,14 @@ fn run() -> Result<(), LabError> {
     let range = |v: &[(f64, f64)]| {
         let lo = v.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
         let hi = v.iter().map(|x| x.1).fold(0.0, f64::max);
-        format!("{lo:.3}–{hi:.3}")
+        // No rule gave gains from both models in any draw: nothing to compare.
+        if lo.is_finite() { format!("{lo:.3}–{hi:.3}") } else { "-".into() }
     };
     for r in &rows {
         let n = r.theta.len() as f64;
         let mean = r.theta.iter().sum::<f64>() / n;
         let sd = (r.theta.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        let theta = if r.theta.is_empty() { "-".to_string() } else { format!("{mean:.3} ± {sd:.3}") };
         println!(
             "{:<10} {:>22} {:>7.0}% {:>22} {:>7.0}% {:>16} {:>16} {:>8}",
             r.name,
@@ -91,7 +94,7 @@ fn run() -> Result<(), LabError> {
             range(&r.against_clean),
             100.0 * share(&r.against_clean),
             r.worst_rule,
-            format!("{mean:.3} ± {sd:.3}"),
+            theta,
             r.theta_cr.map_or("-".into(), |s| format!("{s:.3}"))
         );
     }

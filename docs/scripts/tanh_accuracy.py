@@ -10,7 +10,6 @@ within half an ulp of the exact value, 1 = within 1.5 ulp, ...).
 """
 
 import collections
-import math
 import sys
 
 import mpmath
@@ -19,9 +18,16 @@ mpmath.mp.prec = 120
 
 
 def ulp_error(value, exact):
-    """|value - exact| in units of the last place of the double nearest to `exact`."""
-    nearest = float(exact)
-    unit = math.ulp(nearest) if nearest != 0.0 else math.ulp(0.0)
+    """|value - exact| in units of the spacing of the doubles in the binade holding |exact|.
+
+    (Not the ulp of the double nearest to `exact`: when `exact` lies just below a power of two
+    and rounds up to it, that double's ulp is twice the spacing where `exact` is.)
+    """
+    magnitude = abs(exact)
+    if magnitude < mpmath.mpf(2) ** -1022:
+        unit = mpmath.mpf(2) ** -1074  # subnormal spacing
+    else:
+        unit = mpmath.mpf(2) ** (int(mpmath.floor(mpmath.log(magnitude, 2))) - 52)
     return float(abs(mpmath.mpf(value) - exact) / unit)
 
 

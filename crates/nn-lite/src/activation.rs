@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// |---|---|---|
 /// | `Identity` | `z` | `1` |
 /// | `Relu` | `max(z, 0)` | `1` if `z > 0` else `0` |
-/// | `Tanh` | `tanh z` ([`crate::tanh`], within 2 ulp of the correctly rounded value) | `1 − a²` |
+/// | `Tanh` | `tanh z` ([`crate::tanh`], about 2 ulp from the correctly rounded value) | `1 − a²` |
 /// | `Sigmoid` | `1/(1 + e^{−z})` | `a (1 − a)` |
 ///
 /// ```

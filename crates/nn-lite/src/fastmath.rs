@@ -27,8 +27,8 @@ const INV_FACT: [f64; 12] = [
     1.0 / 6_227_020_800.0,
 ];
 
-/// `tanh x`, within 2 ulp of the correctly rounded value and within 3 ulp of libm's `tanh`;
-/// `tanh(±∞) = ±1`, `tanh(−0) = −0`, NaN in, NaN out.
+/// `tanh x`, about 2 ulp from the correctly rounded value at worst (measured, not proved) and
+/// within 3 ulp of libm's `tanh` (tested); `tanh(±∞) = ±1`, `tanh(−0) = −0`, NaN in, NaN out.
 ///
 /// Measured against a 120-bit reference on 300 000 points (uniform on `[−25, 25]` and on
 /// `[−1.2, 1.2]`, and random mantissas of either sign over the decades `2⁻⁵⁰ … 2⁹`): 1.99 ulp at
@@ -42,9 +42,11 @@ const INV_FACT: [f64; 12] = [
 /// `m` and `1 + E` are each formed from `2^k` and `expm1 r` (`−2|x| = k ln 2 + r`) by one fused
 /// multiply-add, so each is rounded once: `m` keeps its relative accuracy near `x = 0`, where
 /// `tanh x ≈ x`, and `1 + E` near 1, where `tanh x ≈ 1 − 2E`. Branch-free, and in a loop over a
-/// slice it becomes vector instructions. A fused multiply-add is exactly rounded on every
-/// machine (in hardware where there is one, in software where not), so the bits do not depend
-/// on the CPU.
+/// slice it becomes vector instructions. IEEE 754 defines the fused multiply-add as exactly
+/// rounded, so the bits do not depend on the CPU wherever `f64::mul_add` is: the instruction on
+/// x86-64 CPUs with FMA (all since 2013), the C library's `fma` elsewhere (glibc's is exact;
+/// some other C runtimes' have been reported not to be). Without the instruction every
+/// multiply-add is a library call, and this function is several times slower than libm's.
 ///
 /// ```
 /// // Distance in doubles between two values of one sign.
@@ -62,8 +64,8 @@ pub fn tanh(x: f64) -> f64 {
 }
 
 /// Elements per block of [`tanh_slice`]: four AVX2 registers, so that four independent
-/// polynomial chains interleave instead of each iteration waiting on its own (1.7 against
-/// 2.0 ns an element with blocks of 8, on a 2-vCPU Xeon; 32 was no faster).
+/// polynomial chains interleave instead of each iteration waiting on its own (on a 2-vCPU Xeon,
+/// blocks of 8 were 20 % slower and 32 no faster).
 const BLOCK: usize = 16;
 
 /// `a[i] = tanh(z[i])` for `i < min(len)`, compiled for the machine's vector unit:
@@ -106,8 +108,9 @@ fn tanh_blocks(z: &[f64], a: &mut [f64]) {
 ///
 /// `e^y − 1` and `1 + e^y` for `y = −2|x| ∈ [−2·SATURATE, 0]` (or NaN): `y = k ln 2 + r`,
 /// `|r| ≤ ln 2/2`, then `e^y − 1 = 2^k expm1 r + (2^k − 1)` and `1 + e^y = 2^k expm1 r + (2^k + 1)`,
-/// each a fused multiply-add of exact terms (`2^k ± 1` is exact for `k ≥ −52`; below, `e^y` is
-/// under half an ulp of 1), rounded once.
+/// each a fused multiply-add of exact terms, rounded once. (`2^k ± 1` is exact for `k ≥ −52`.
+/// For `k ≤ −53`, `|x| > 18.1`, `2^k + 1` rounds to 1 first, and `1 + e^y` is off by less than
+/// `e^y < 1.5·2⁻⁵³`: the result stays within the same 2 ulp.)
 #[inline(always)]
 fn tanh_lanes<const L: usize>(x: &[f64; L]) -> [f64; L] {
     let (mut a, mut k, mut r) = ([0.0; L], [0.0; L], [0.0; L]);
@@ -196,11 +199,12 @@ mod tests {
         assert!(out[20..].iter().all(|&a| a == 7.0));
     }
 
-    /// The fused multiply-adds outside the vector unit's compiled code (here: the baseline target,
-    /// where `mul_add` is the C library's exactly rounded `fma`) give the vector unit's bits: what
-    /// a machine without FMA instructions computes.
+    /// The lanes called outside pulp's dispatch (compiled for the baseline target, where
+    /// `mul_add` is a call to the C library's `fma`) give the dispatched vector code's bits. On
+    /// this machine glibc's `fma` uses the FMA instruction too, so this checks the two code paths
+    /// against each other, not a CPU without FMA; that one's bits rest on `fma` being exact.
     #[test]
-    fn the_bits_do_not_depend_on_fma_hardware() {
+    fn the_scalar_path_gives_the_vector_paths_bits() {
         for i in 0..20_000 {
             let x = (i as f64 - 10_000.0) / 700.0 + 1e-7 * i as f64;
             let mut a = [0.0];

@@ -198,7 +198,9 @@ pub struct Fit {
     pub rmse: f64,
     /// `1 − SSE/SST`.
     pub r_squared: f64,
-    /// Samples of the record it was fitted to (`SSE = samples · rmse²`).
+    /// Samples of the record it was fitted to (`SSE = samples · rmse²`). [`model_for_rule`]'s
+    /// test of a SOPDT's second lag needs it; a `Fit` made by hand with fewer than 9 samples
+    /// never passes that test, so SIMC then takes the FOPDT.
     pub samples: usize,
 }
 
@@ -470,32 +472,47 @@ pub(crate) fn rank_fits(f: Fit, s: Fit, i: Fit) -> Vec<Fit> {
     if integrating { vec![i, lag[0], lag[1]] } else { vec![lag[0], lag[1], i] }
 }
 
-/// The 99 % quantile of χ² with one degree of freedom: the SOPDT's second lag is taken as real
-/// when it lowers the residual sum of squares by more than this many noise variances (see
-/// [`model_for_rule`]).
-pub const LAG_SIGNIFICANCE: f64 = 6.63;
+/// The 99 % quantile of `F(1, ν)`, the square of Student's `t` quantile at 0.995 by its
+/// Cornish–Fisher expansion in `1/ν` (Abramowitz & Stegun 26.7.5, four terms): within 0.2 % for
+/// `ν ≥ 5` (13.736 at `ν = 6` against the tables' 13.745, 10.044 at 10, 6.635 in the limit), too
+/// low below.
+fn f_quantile_99(nu: f64) -> f64 {
+    let z: f64 = 2.575_829_303_548_901; // the standard normal quantile at 0.995
+    let p = |k: i32| z.powi(k);
+    let g1 = (p(3) + z) / 4.0;
+    let g2 = (5.0 * p(5) + 16.0 * p(3) + 3.0 * z) / 96.0;
+    let g3 = (3.0 * p(7) + 19.0 * p(5) + 17.0 * p(3) - 15.0 * z) / 384.0;
+    let g4 = (79.0 * p(9) + 776.0 * p(7) + 1482.0 * p(5) - 1920.0 * p(3) - 945.0 * z) / 92_160.0;
+    let t = z + g1 / nu + g2 / nu.powi(2) + g3 / nu.powi(3) + g4 / nu.powi(4);
+    t * t
+}
 
 /// Whether the SOPDT fit `s`'s second lag is supported by the record against the FOPDT fit `f`
-/// of the same record: the likelihood-ratio (F) test `(SSE_f − SSE_s) / (SSE_s/(n − 4)) >`
-/// [`LAG_SIGNIFICANCE`]. Under white noise and a FOPDT plant the statistic is at most χ²₁-distributed
-/// (`τ₂ = 0` is on the boundary, so it is zero half the time), so a FOPDT plant's noise is taken
-/// for a second lag in under 1 % of records; a noise-free record of a plant with a second lag
-/// passes however small the lag (`SSE_s` is then nearly 0).
+/// of the same record: the F-test of the nested models at the 1 % level,
+/// `(SSE_f − SSE_s) / (SSE_s/(n − 4)) > F₀.₉₉(1, n − 4)`. On white noise and a FOPDT plant
+/// the statistic is zero about half the time (`τ₂ = 0` is on the boundary of the SOPDT's
+/// parameters), so noise passes for a second lag in about 0.5 % of records; a noise-free record
+/// of a plant with a real second lag passes however small the lag (`SSE_s` is then nearly 0),
+/// and a noise-free record of a FOPDT plant is decided by the optimiser's last digits (either
+/// model then gives SIMC the same gains). Records of fewer than 9 samples (`n − 4 < 5`, where the
+/// quantile above is not accurate) and fits whose error is not finite never pass.
 fn second_lag_supported(s: &Fit, f: &Fit) -> bool {
     let n = s.samples.min(f.samples) as f64;
     let (sse_s, sse_f) = (n * s.rmse * s.rmse, n * f.rmse * f.rmse);
-    n > 4.0 && sse_f - sse_s > LAG_SIGNIFICANCE * sse_s / (n - 4.0)
+    sse_s.is_finite() && sse_f.is_finite() && n >= 9.0 && sse_f - sse_s > f_quantile_99(n - 4.0) * sse_s / (n - 4.0)
 }
 
 /// The model a classical rule should be computed from, among identified `fits` (best first):
 /// the integrating fit for every rule if it is the best; otherwise, for SIMC, the SOPDT fit (its
 /// derivative comes from `τ₂`) when its second lag is supported by the record — it lowers the
-/// squared error by more than the noise explains, [`LAG_SIGNIFICANCE`] — and the FOPDT fit (SIMC's
-/// PI) when it is not; the FOPDT fit for the first-order rules. The test matters on noisy
-/// records of lag-dominant plants: there the SOPDT can trade part of the dead time for a lag that
-/// fits the noise no worse, and SIMC's gain, which grows as `1/θ`, came out up to 6× too high
-/// from it (its ISE up to 9×: `docs/BENCHMARKS.md`). Unlike `identify`'s ranking (a 10 % lower error), the test does not
-/// change its answer when noise is added to a record whose second lag is real. A dead time below
+/// squared error by more than the noise explains (an F-test at the 1 % level) — and the FOPDT
+/// fit (SIMC's PI) when it is not; the FOPDT fit for the first-order rules. The test matters on
+/// noisy records of lag-dominant plants: there the SOPDT can trade part of the dead time for a
+/// lag that fits the noise no worse, and SIMC's gain, which grows as `1/θ`, came out up to 6×
+/// too high from it (its ISE up to 9×, in the workspace's `docs/BENCHMARKS.md`). Noise adds
+/// about the same to both fits' errors, so their difference, which the test weighs against the
+/// noise, keeps its size where `identify`'s ranking (by a 10 % lower error, a ratio that noise
+/// pulls toward 1) can flip between noisy records of one plant. A dead time below
 /// half a sampling interval is raised to `Δt/2`, the delay a sample-and-hold adds to a sampled
 /// loop (Skogestad's rule for digital control), so that the rules that divide by `θ` apply.
 ///
@@ -515,7 +532,7 @@ pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Resul
         (_, crate::tuning::Rule::Simc { .. }) => {
             let fit = |name: &str| fits.iter().find(|f| f.model.name() == name);
             match (fit("sopdt"), fit("fopdt")) {
-                (Some(s), Some(f)) if !second_lag_supported(s, f) => Some(f.model),
+                (Some(s), Some(f)) if !second_lag_supported(s, f) && f.rmse.is_finite() => Some(f.model),
                 _ => find("sopdt").or_else(|| find("fopdt")),
             }
         }
@@ -524,4 +541,45 @@ pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Resul
     .ok_or(PlantError::InvalidParameter { name: "fits", value: 0.0, expected: "at least one identified model" })?;
     let tf = model.transfer_function()?;
     if tf.dead_time() < dt / 2.0 { tf.with_dead_time(dt / 2.0) } else { Ok(tf) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The F quantile against the tables (scipy's `f.ppf(0.99, 1, ν)`): within 0.2 % from ν = 5.
+    #[test]
+    fn the_f_quantile_matches_the_tables() {
+        for (nu, table) in [
+            (5.0, 16.258_177),
+            (6.0, 13.745_023),
+            (10.0, 10.044_289),
+            (30.0, 7.562_476),
+            (100.0, 6.895_301),
+            (1000.0, 6.660_295),
+        ] {
+            let q = f_quantile_99(nu);
+            assert!((q / table - 1.0).abs() < 2e-3, "ν = {nu}: {q} against {table}");
+        }
+    }
+
+    /// The test's edges: too short a record, or a fit whose error is not finite, never passes.
+    #[test]
+    fn the_lag_test_refuses_short_records_and_non_finite_errors() {
+        let fit = |rmse: f64, samples: usize| Fit {
+            model: Model::Fopdt(crate::tuning::Fopdt { gain: 1.0, tau: 1.0, theta: 1.0 }),
+            rmse,
+            r_squared: 0.0,
+            samples,
+        };
+        assert!(second_lag_supported(&fit(0.1, 100), &fit(1.0, 100)));
+        assert!(!second_lag_supported(&fit(0.1, 8), &fit(1.0, 8)));
+        assert!(!second_lag_supported(&fit(f64::NAN, 100), &fit(1.0, 100)));
+        assert!(!second_lag_supported(&fit(0.1, 100), &fit(f64::INFINITY, 100)));
+        // At the threshold: SSE_f − SSE_s against F·SSE_s/(n − 4).
+        let (s, q) = (0.1f64, f_quantile_99(100.0));
+        let at = (s * s * (1.0 + q / 100.0)).sqrt();
+        assert!(second_lag_supported(&fit(s, 104), &fit(at * 1.001, 104)));
+        assert!(!second_lag_supported(&fit(s, 104), &fit(at * 0.999, 104)));
+    }
 }
