@@ -65,7 +65,7 @@ pub fn tanh(x: f64) -> f64 {
 
 /// Elements per block of [`tanh_slice`]: four AVX2 registers, so that four independent
 /// polynomial chains interleave instead of each iteration waiting on its own (on a 2-vCPU Xeon,
-/// blocks of 8 were 20 % slower and 32 no faster).
+/// blocks of 8 were 15–20 % slower and 32 no faster).
 const BLOCK: usize = 16;
 
 /// `a[i] = tanh(z[i])` for `i < min(len)`, compiled for the machine's vector unit:
