@@ -435,13 +435,17 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
     let restart = |x: &[f64]| vec![0.1 * (x[0] + x[1].exp()) + resp.dt, 0.3];
     let r = fit_search(sse, (&x0, &[0.1 * t_end.max(resp.dt), 0.3]), (&lo, &hi), restart, resp.negligible())?;
     // The pure integrator with delay K' e^{−Ls}/s: with noise the lag and the delay trade off
-    // against each other, and the simpler model (all of L = θ + τ as delay, which the rules
-    // treat conservatively) is kept unless the lag explains a fifth of its error.
+    // against each other, and the simpler model (all of L = θ + τ as delay) is kept unless the
+    // lag lowers the error by more than the noise explains (the F-test of
+    // `extra_parameter_supported`). A fixed share of the error (a fifth, before) is diluted by
+    // noise: on one of 60 noisy records of `e^{−s}/(s(1 + s))` the pure model won and SIMC's
+    // gains from it gave 2.3× the ISE.
     let sse_pure = |x: &[f64]| fit_gain(resp, |t| shape_integrating(t - x[0], 0.0)).1;
     let (x0, step) = ([l.min(hi[0])], [0.1 * t_end.max(resp.dt)]);
     let restart = |x: &[f64]| vec![0.1 * x[0] + resp.dt];
     let pure = fit_search(sse_pure, (&x0, &step), (&lo[..1], &hi[..1]), restart, resp.negligible())?;
-    let (theta, tau, f) = if r.f < 0.8 * pure.f { (r.x[0], r.x[1].exp(), r.f) } else { (pure.x[0], 0.0, pure.f) };
+    let lag = extra_parameter_supported(pure.f, r.f, resp.y.len(), 3);
+    let (theta, tau, f) = if lag { (r.x[0], r.x[1].exp(), r.f) } else { (pure.x[0], 0.0, pure.f) };
     let gain = fit_gain(resp, |t| shape_integrating(t - theta, tau)).0;
     Ok(summary(resp, Model::Integrating(Ipdt { gain, tau, theta }), f))
 }
@@ -497,9 +501,20 @@ fn f_quantile_99(nu: f64) -> f64 {
 /// model then gives SIMC the same gains). Records of fewer than 9 samples (`n − 4 < 5`, where the
 /// quantile above is not accurate) and fits whose error is not finite never pass.
 fn second_lag_supported(s: &Fit, f: &Fit) -> bool {
-    let n = s.samples.min(f.samples) as f64;
-    let (sse_s, sse_f) = (n * s.rmse * s.rmse, n * f.rmse * f.rmse);
-    sse_s.is_finite() && sse_f.is_finite() && n >= 9.0 && sse_f - sse_s > f_quantile_99(n - 4.0) * sse_s / (n - 4.0)
+    let n = s.samples.min(f.samples);
+    let sse = |fit: &Fit| n as f64 * fit.rmse * fit.rmse;
+    extra_parameter_supported(sse(f), sse(s), n, 4)
+}
+
+/// The F-test at the 1 % level of a model with `p` parameters against the same model with one
+/// fewer, on `n` samples: `(SSE_simple − SSE_full) / (SSE_full/(n − p)) > F₀.₉₉(1, n − p)`.
+/// False unless both errors are finite and `n − p ≥ 5` (where [`f_quantile_99`] is accurate).
+fn extra_parameter_supported(sse_simple: f64, sse_full: f64, n: usize, p: usize) -> bool {
+    let nu = n.saturating_sub(p) as f64;
+    sse_simple.is_finite()
+        && sse_full.is_finite()
+        && nu >= 5.0
+        && sse_simple - sse_full > f_quantile_99(nu) * sse_full / nu
 }
 
 /// The model a classical rule should be computed from, among identified `fits` (best first):

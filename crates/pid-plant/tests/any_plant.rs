@@ -209,6 +209,35 @@ fn simc_takes_the_second_lag_only_when_the_record_supports_it() {
     }
 }
 
+/// The integrating fit keeps its lag when the record supports it: on noisy bump tests of
+/// `e^{−s}/(s(1 + s))` it finds `τ` and `θ` near 1 s every time, where the old rule (keep the
+/// lag only if it removes a fifth of the error) fell back to the pure integrator `e^{−2s}/s` on
+/// some records, and SIMC's gains from that doubled the ISE; and on noisy bump tests of the pure
+/// integrator `e^{−2s}/s` the noise is not taken for a lag (SIMC's gain within 10 % of the
+/// truth's on every record).
+#[test]
+fn the_integrating_fit_keeps_a_real_lag_on_noisy_records() {
+    let g = tf(&[1.0], &[1.0, 1.0, 0.0], 1.0);
+    let clean = DiscretePlant::new(&g, 0.05, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    for seed in 0..60 {
+        let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.08, seed).unwrap(), 1.0, 800);
+        let fits = identify(&StepResponse::new(0.05, 1.0, y).unwrap()).unwrap();
+        let Model::Integrating(m) = fits[0].model else { panic!("seed {seed}: {fits:?}") };
+        assert!((m.tau - 1.0).abs() < 0.3 && (m.theta - 1.0).abs() < 0.3, "seed {seed}: {m:?}");
+    }
+    // A pure integrator's noise is not taken for a lag: SIMC's gains stay near the truth's.
+    let g = tf(&[1.0], &[1.0, 0.0], 2.0);
+    let simc = Rule::Simc { tau_c: None };
+    let truth = simc.gains(&g).unwrap();
+    let clean = DiscretePlant::new(&g, 0.05, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    for seed in 0..60 {
+        let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.08, seed).unwrap(), 1.0, 800);
+        let fits = identify(&StepResponse::new(0.05, 1.0, y).unwrap()).unwrap();
+        let gains = simc.gains(&pid_plant::identify::model_for_rule(&fits, simc, 0.05).unwrap()).unwrap();
+        assert!((gains.kp() / truth.kp() - 1.0).abs() < 0.1, "seed {seed}: {gains:?} against {truth:?}, {fits:?}");
+    }
+}
+
 #[test]
 fn bump_data_read_from_columns_is_checked() {
     let t: Vec<f64> = (0..30).map(f64::from).collect();
