@@ -420,7 +420,9 @@ fn fit_sopdt_from(resp: &StepResponse, f: Fopdt) -> Result<Fit> {
     Ok(summary(resp, Model::Sopdt(Sopdt { gain, tau1, tau2, theta }), f_best))
 }
 
-/// Fits `K' e^{−θs}/(s(τs + 1))`, from the response's final slope.
+/// Fits `K' e^{−θs}/(s(τs + 1))`, from the response's final slope; `τ = 0` (the pure integrator
+/// with delay) unless the lag lowers the squared error by more than the noise explains (an F-test
+/// at the 1 % level against the pure integrator, which needs at least 8 samples).
 pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
     let t_end = resp.duration();
     let y = &resp.y;
