@@ -543,17 +543,15 @@ fn extra_parameter_supported(sse_simple: f64, sse_full: f64, n: usize, p: usize)
 /// # Ok::<(), pid_plant::PlantError>(())
 /// ```
 pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Result<TransferFunction> {
-    let find = |name: &str| fits.iter().find(|f| f.model.name() == name).map(|f| f.model);
+    let find = |name: &str| fits.iter().find(|f| f.model.name() == name);
+    let (sopdt, fopdt) = (find("sopdt"), find("fopdt"));
     let model = match (fits.first().map(|f| f.model), rule) {
         (Some(m @ Model::Integrating(_)), _) => Some(m),
-        (_, crate::tuning::Rule::Simc { .. }) => {
-            let fit = |name: &str| fits.iter().find(|f| f.model.name() == name);
-            match (fit("sopdt"), fit("fopdt")) {
-                (Some(s), Some(f)) if !second_lag_supported(s, f) && f.rmse.is_finite() => Some(f.model),
-                _ => find("sopdt").or_else(|| find("fopdt")),
-            }
-        }
-        _ => find("fopdt").or_else(|| find("sopdt")),
+        (_, crate::tuning::Rule::Simc { .. }) => match (sopdt, fopdt) {
+            (Some(s), Some(f)) if !second_lag_supported(s, f) && f.rmse.is_finite() => Some(f.model),
+            _ => sopdt.or(fopdt).map(|f| f.model),
+        },
+        _ => fopdt.or(sopdt).map(|f| f.model),
     }
     .ok_or(PlantError::InvalidParameter { name: "fits", value: 0.0, expected: "at least one identified model" })?;
     let tf = model.transfer_function()?;
