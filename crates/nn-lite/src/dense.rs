@@ -17,6 +17,13 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 /// `Z = X Wᵀ + 1 bᵀ`.
+///
+/// A product with one row or one column (acting on one observation; a critic's `64 → 1` output
+/// layer) and an inner dimension above 1 is a set of dot products: they run here, in [`dot`]'s
+/// fixed order, rather than in faer, whose dot products sum in an order that depends on the
+/// vector width pulp selects (so on the features cargo unifies into pulp from anywhere in the
+/// build). With an inner dimension of 1 faer forms each entry with one multiply-add, the same
+/// at any width.
 #[inline]
 pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: MatMut<'_, f64>) {
     for r in 0..z.nrows() {
@@ -24,8 +31,66 @@ pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: 
             z[(r, c)] = bc;
         }
     }
+    if (z.nrows() == 1 || z.ncols() == 1)
+        && x.ncols() > 1
+        && let (Some(x), Some(w)) = (x.try_as_row_major(), w.try_as_row_major())
+    {
+        arch().dispatch(
+            #[inline(always)]
+            || {
+                for r in 0..z.nrows() {
+                    let xr = x.row(r).as_slice();
+                    for c in 0..z.ncols() {
+                        z[(r, c)] += dot(w.row(c).as_slice(), xr);
+                    }
+                }
+            },
+        );
+        return;
+    }
     matmul(z.rb_mut(), Accum::Add, x, w.transpose(), 1.0, Par::Seq);
     clear_upper_state();
+}
+
+/// `Σ_k a_k b_k` in a fixed order at any vector width: faer 0.24's order on AVX2 (so the
+/// workspace's published results, made with faer's dot products on AVX2 machines, keep their bits).
+///
+/// The terms go four at a time into sixteen partial sums, `s[j][l]`, by fused multiply-adds: the
+/// terms `16 i + 4 j + l` into `s[j][l]`; the one to three groups of four left after the last
+/// group of sixteen into `s[0]`, `s[1]`, `s[2]`; the last partial group (padded with zeros) into
+/// the next. Then `t_l = (s[0][l] + s[1][l]) + (s[2][l] + s[3][l])` and the result is
+/// `(t_0 + t_2) + (t_1 + t_3)`. Every operation is element-wise on the sixteen sums, so it
+/// compiles to 4-lane, 8-lane or scalar code with the same bits; only its speed needs the
+/// machine's fused multiply-add (pulp's dispatch: without one, `mul_add` is a library call).
+#[inline(always)]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [[0.0f64; 4]; 4];
+    let (groups, rest) = (n / 16 * 16, n / 4 * 4);
+    for (a16, b16) in a[..groups].chunks_exact(16).zip(b[..groups].chunks_exact(16)) {
+        for (j, sj) in s.iter_mut().enumerate() {
+            for (l, slj) in sj.iter_mut().enumerate() {
+                *slj = a16[4 * j + l].mul_add(b16[4 * j + l], *slj);
+            }
+        }
+    }
+    let mut next = 0;
+    for (a4, b4) in a[groups..rest].chunks_exact(4).zip(b[groups..rest].chunks_exact(4)) {
+        for (l, snl) in s[next].iter_mut().enumerate() {
+            *snl = a4[l].mul_add(b4[l], *snl);
+        }
+        next += 1;
+    }
+    if rest < n {
+        for (l, snl) in s[next].iter_mut().enumerate() {
+            let (al, bl) = if rest + l < n { (a[rest + l], b[rest + l]) } else { (0.0, 0.0) };
+            *snl = al.mul_add(bl, *snl);
+        }
+    }
+    let t: [f64; 4] = core::array::from_fn(|l| (s[0][l] + s[1][l]) + (s[2][l] + s[3][l]));
+    (t[0] + t[2]) + (t[1] + t[3])
 }
 
 /// Accumulates `∂W += Δᵀ X`, `∂b += Σ Δ` (when given) and writes `∂X = Δ W` (when given).
@@ -72,4 +137,74 @@ pub(crate) fn clear_upper_state() {
         b.iter_mut().for_each(|x| *x += 1.0);
         core::hint::black_box(b);
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, RngExt, SeedableRng};
+
+    /// [`dot`]'s documented order, one term at a time: term `k` is lane `k mod 4` of group
+    /// `g = ⌊k/4⌋`, which goes into partial sum `g mod 4` while `g` is in a complete group of
+    /// sixteen terms and into `g − 4⌊G/4⌋` after them (`G` groups in all, the last one padded).
+    fn dot_term_by_term(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len();
+        let groups = n.div_ceil(4);
+        let in_sixteens = n / 16 * 4;
+        let mut s = [[0.0f64; 4]; 4];
+        for g in 0..groups {
+            let j = if g < in_sixteens { g % 4 } else { g - in_sixteens };
+            for l in 0..4 {
+                let k = 4 * g + l;
+                let (x, y) = if k < n { (a[k], b[k]) } else { (0.0, 0.0) };
+                s[j][l] = x.mul_add(y, s[j][l]);
+            }
+        }
+        let t: Vec<f64> = (0..4).map(|l| (s[0][l] + s[1][l]) + (s[2][l] + s[3][l])).collect();
+        (t[0] + t[2]) + (t[1] + t[3])
+    }
+
+    fn vectors(n: usize, rng: &mut impl Rng) -> (Vec<f64>, Vec<f64>) {
+        let mut v = || (0..n).map(|_| rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-3..3))).collect();
+        (v(), v())
+    }
+
+    #[test]
+    fn dot_sums_in_its_documented_order_at_every_length() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in 0..=150 {
+            for _ in 0..20 {
+                let (a, b) = vectors(n, &mut rng);
+                assert_eq!(dot(&a, &b).to_bits(), dot_term_by_term(&a, &b).to_bits(), "n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn dot_gives_the_same_bits_in_the_dispatched_vector_code_and_outside_it() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        for n in [2, 3, 7, 16, 33, 64, 65, 128, 131] {
+            let (a, b) = vectors(n, &mut rng);
+            let vector = arch().dispatch(
+                #[inline(always)]
+                || dot(&a, &b),
+            );
+            assert_eq!(vector.to_bits(), dot(&a, &b).to_bits(), "n = {n}");
+        }
+    }
+
+    #[test]
+    fn dot_is_a_dot_product_within_its_rounding_error() {
+        // |fl(Σ aₖbₖ) − Σ aₖbₖ| ≤ γ_m Σ |aₖbₖ| with m = ⌈n/16⌉ + 4 roundings on any path.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for n in [1, 5, 40, 64, 200] {
+            let (a, b) = vectors(n, &mut rng);
+            let exact: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            let magnitude: f64 = a.iter().zip(&b).map(|(x, y)| (x * y).abs()).sum();
+            let m = (n.div_ceil(16) + 4) as f64;
+            // The reference sum has its own error of at most (n + 1) ε Σ|aₖbₖ|.
+            let tolerance = (m + n as f64 + 1.0) * f64::EPSILON * magnitude;
+            assert!((dot(&a, &b) - exact).abs() <= tolerance, "n = {n}");
+        }
+    }
 }
