@@ -1,14 +1,15 @@
 //! Many gain triples on one loop at once: the closed loop of [`crate::ClosedLoop`] run in SIMD
 //! lanes, one candidate per lane.
 //!
-//! Independent runs of one loop differ only in their gains, so a batch of [`LANES`] runs is the
-//! same recurrence on arrays of `LANES` values: every operation of the scalar loop, in the same
+//! Independent runs of one loop differ only in their gains, so a batch of runs is the same
+//! recurrence on arrays of values, one per run: every operation of the scalar loop, in the same
 //! order, lane by lane. The arrays compile to the vector unit pulp's safe runtime dispatch
-//! selects (AVX2 on x86-64: two 4-lane registers a batch; the workspace does not enable pulp's
-//! AVX-512 level, see `docs/PERFORMANCE.md`), and because each lane performs
-//! exactly the scalar loop's IEEE operations, every ISE is **bit-identical** to
-//! [`crate::ClosedLoop::simulate_bounded`]'s. A lane that diverges or whose partial ISE passes the
-//! bound stops counting, as the scalar run stops; the batch ends when every lane has.
+//! selects — [`LANES`] lanes as two AVX-512 registers, or two batches of eight as two AVX2
+//! registers each — and because each lane performs exactly the scalar loop's IEEE operations
+//! (no fused multiply-adds), every ISE is **bit-identical** to
+//! [`crate::ClosedLoop::simulate_bounded`]'s at any width. A lane that diverges or whose partial
+//! ISE passes the bound stops counting, as the scalar run stops; the batch ends when every lane
+//! has.
 
 use crate::closed_loop::{ClosedLoop, DIVERGENCE_BOUND, DisturbanceInput};
 use crate::discrete::DiscretePlant;
@@ -17,11 +18,10 @@ use crate::gains::Gains;
 use crate::pid::{AntiWindup, DerivativeOn, Pid};
 use crate::plant::Plant;
 
-/// Runs per batch: two AVX2 registers of f64 (the fastest width measured with AVX2; four SSE2
-/// registers on a machine without it).
-pub const LANES: usize = 8;
-
-pub(crate) type V = [f64; LANES];
+/// Runs per batch: sixteen, as two AVX-512 registers of f64 on a machine with AVX-512, or as two
+/// batches of eight (two AVX2 registers each) without it; eight lanes is the fastest width
+/// measured with AVX2, sixteen with AVX-512 (see `docs/PERFORMANCE.md`).
+pub const LANES: usize = 16;
 
 impl<P: Plant> ClosedLoop<P> {
     /// The ISE of the loop under each of `gains`, into `out`: exactly
@@ -76,18 +76,39 @@ impl<P: Plant> ClosedLoop<P> {
     /// Up to [`LANES`] runs in SIMD lanes into `out` (as [`ClosedLoop::ise_batch`]), with `ring`
     /// as the lanes' delay line (sized here, kept by the caller to not allocate again); `false`,
     /// with nothing done, when the plant has no fixed-order linear kernel.
-    pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<V>, out: &mut [f64]) -> Result<bool> {
+    pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
+        self.simd_lanes_at(gains, bound, ring, out, None)
+    }
+
+    /// [`ClosedLoop::simd_lanes`] with the lanes per batch forced to `width` (8 or 16; `None`:
+    /// the machine's), so the tests run both on any machine.
+    fn simd_lanes_at(
+        &self,
+        gains: &[Gains],
+        bound: f64,
+        ring: &mut Vec<f64>,
+        out: &mut [f64],
+        width: Option<usize>,
+    ) -> Result<bool> {
         let Some(plant) = self.plant().linear().filter(|p| p.order() <= 4 && !p.direct_feedthrough()) else {
             return Ok(false);
         };
         if gains.is_empty() {
             return Ok(true);
         }
-        ring.resize(plant.delay_samples(), [0.0; LANES]);
-        let lanes = Lanes::new(self, gains)?;
-        let mut result = [0.0; LANES];
-        arch().dispatch(Kernel { lp: self, plant, lanes: &lanes, bound, ring, result: &mut result });
-        out.copy_from_slice(&result[..out.len()]);
+        ring.resize(plant.delay_samples() * LANES, 0.0);
+        let wide = width.map_or_else(|| arch().dispatch(Wide), |w| w == LANES);
+        if wide {
+            let lanes = Lanes::<LANES>::new(self, gains)?;
+            let result = arch().dispatch(Kernel { lp: self, plant, lanes: &lanes, bound, ring });
+            out.copy_from_slice(&result[..out.len()]);
+        } else {
+            for (g, o) in gains.chunks(LANES / 2).zip(out.chunks_mut(LANES / 2)) {
+                let lanes = Lanes::<{ LANES / 2 }>::new(self, g)?;
+                let result = arch().dispatch(Kernel { lp: self, plant, lanes: &lanes, bound, ring });
+                o.copy_from_slice(&result[..o.len()]);
+            }
+        }
         Ok(true)
     }
 }
@@ -97,45 +118,57 @@ fn arch() -> &'static pulp::Arch {
     ARCH.get_or_init(pulp::Arch::new)
 }
 
-/// One batch as a pulp operation: `with_simd` is inlined into the function pulp compiles for the
-/// machine's vector unit, and so is everything it calls (`#[inline(always)]`).
-struct Kernel<'a, P> {
-    lp: &'a ClosedLoop<P>,
-    plant: &'a DiscretePlant,
-    lanes: &'a Lanes,
-    bound: f64,
-    ring: &'a mut [V],
-    result: &'a mut V,
+/// Whether the vector unit pulp selected holds eight f64 (AVX-512), so that a batch runs as
+/// sixteen lanes at once rather than as two batches of eight.
+struct Wide;
+
+impl pulp::WithSimd for Wide {
+    type Output = bool;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+        core::mem::size_of::<S::f64s>() >= 64
+    }
 }
 
-impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
-    type Output = ();
+/// One batch of `L` lanes as a pulp operation: `with_simd` is inlined into the function pulp
+/// compiles for the machine's vector unit, and so is everything it calls (`#[inline(always)]`).
+struct Kernel<'a, P, const L: usize> {
+    lp: &'a ClosedLoop<P>,
+    plant: &'a DiscretePlant,
+    lanes: &'a Lanes<L>,
+    bound: f64,
+    ring: &'a mut [f64],
+}
+
+impl<P: Plant, const L: usize> pulp::WithSimd for Kernel<'_, P, L> {
+    type Output = [f64; L];
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Kernel { lp, plant, lanes, bound, ring, result } = self;
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; L] {
+        let Kernel { lp, plant, lanes, bound, ring } = self;
+        let ring = &mut ring.as_chunks_mut::<L>().0[..plant.delay_samples()];
         match plant.order() {
-            0 => run::<0, P>(lp, plant, lanes, bound, ring, result),
-            1 => run::<1, P>(lp, plant, lanes, bound, ring, result),
-            2 => run::<2, P>(lp, plant, lanes, bound, ring, result),
-            3 => run::<3, P>(lp, plant, lanes, bound, ring, result),
-            _ => run::<4, P>(lp, plant, lanes, bound, ring, result),
+            0 => run::<0, L, P>(lp, plant, lanes, bound, ring),
+            1 => run::<1, L, P>(lp, plant, lanes, bound, ring),
+            2 => run::<2, L, P>(lp, plant, lanes, bound, ring),
+            3 => run::<3, L, P>(lp, plant, lanes, bound, ring),
+            _ => run::<4, L, P>(lp, plant, lanes, bound, ring),
         }
     }
 }
 
 /// Each lane's PID coefficients, from the scalar [`Pid`] itself (so they are its very numbers).
-struct Lanes {
-    kp: V,
-    ki: V,
-    kd_gain: V,
+struct Lanes<const L: usize> {
+    kp: [f64; L],
+    ki: [f64; L],
+    kd_gain: [f64; L],
     filter_a: f64,
 }
 
-impl Lanes {
-    /// Up to [`LANES`] gain triples; a short batch repeats its last triple in the spare lanes.
+impl<const L: usize> Lanes<L> {
+    /// Up to `L` gain triples; a short batch repeats its last triple in the spare lanes.
     fn new<P: Plant>(lp: &ClosedLoop<P>, gains: &[Gains]) -> Result<Self> {
-        let (mut kp, mut ki, mut kd_gain, mut filter_a) = ([0.0; LANES], [0.0; LANES], [0.0; LANES], 0.0);
-        for l in 0..LANES {
+        let (mut kp, mut ki, mut kd_gain, mut filter_a) = ([0.0; L], [0.0; L], [0.0; L], 0.0);
+        for l in 0..L {
             let g = gains[l.min(gains.len() - 1)];
             let pid = Pid::new(g, lp.options(), lp.dt(), Some(lp.actuator()))?;
             [kp[l], ki[l], kd_gain[l], filter_a] = pid.coefficients();
@@ -144,16 +177,45 @@ impl Lanes {
     }
 }
 
-/// One batch of the loop on a plant of order `N`: the scalar loop's operations, lane by lane.
+/// One batch of the loop on a plant of order `N` in `L` lanes, with the PID's options fixed for
+/// the run (one straight-line loop per combination).
 #[inline(always)]
-fn run<const N: usize, P: Plant>(
+fn run<const N: usize, const L: usize, P: Plant>(
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
-    lanes: &Lanes,
+    lanes: &Lanes<L>,
     bound: f64,
-    ring: &mut [V],
-    result: &mut V,
-) {
+    ring: &mut [[f64; L]],
+) -> [f64; L] {
+    let o = lp.options();
+    match (o.derivative_on, o.anti_windup) {
+        (DerivativeOn::Error, AntiWindup::ClampOnly) => run_with::<N, L, false, 0, P>(lp, plant, lanes, bound, ring),
+        (DerivativeOn::Error, AntiWindup::Conditional) => run_with::<N, L, false, 1, P>(lp, plant, lanes, bound, ring),
+        (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => {
+            run_with::<N, L, false, 2, P>(lp, plant, lanes, bound, ring)
+        }
+        (DerivativeOn::Measurement, AntiWindup::ClampOnly) => {
+            run_with::<N, L, true, 0, P>(lp, plant, lanes, bound, ring)
+        }
+        (DerivativeOn::Measurement, AntiWindup::Conditional) => {
+            run_with::<N, L, true, 1, P>(lp, plant, lanes, bound, ring)
+        }
+        (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
+            run_with::<N, L, true, 2, P>(lp, plant, lanes, bound, ring)
+        }
+    }
+}
+
+/// [`run`] for one combination of the PID's options (see [`PidLanes::step`]): the scalar loop's
+/// operations, lane by lane.
+#[inline(always)]
+fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: Plant>(
+    lp: &ClosedLoop<P>,
+    plant: &DiscretePlant,
+    lanes: &Lanes<L>,
+    bound: f64,
+    ring: &mut [[f64; L]],
+) -> [f64; L] {
     let a: [[f64; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| plant.a()[i * N + j]));
     let b: [f64; N] = core::array::from_fn(|i| plant.b()[i]);
     let c: [f64; N] = core::array::from_fn(|i| plant.c()[i]);
@@ -164,40 +226,50 @@ fn run<const N: usize, P: Plant>(
         AntiWindup::BackCalculation { tracking_time } => lp.dt() / tracking_time,
         _ => 0.0,
     };
-    let mut x = [[0.0; LANES]; N];
+    let mut x = [[0.0; L]; N];
     let mut pid = PidLanes {
-        integral: [0.0; LANES],
-        derivative: [0.0; LANES],
-        prev_e: [0.0; LANES],
-        prev_y: [0.0; LANES],
+        integral: [0.0; L],
+        derivative: [0.0; L],
+        prev_e: [0.0; L],
+        prev_y: [0.0; L],
         limits: (limits.min(), limits.max()),
         tracking,
     };
-    let mut ise = [0.0; LANES];
+    let mut ise = [0.0; L];
     // A lane is out once its output has left the bound (or is NaN) or its ISE has passed
-    // `bound`: both stay so (ISE only grows), so they are checked every few samples, not every
-    // one, and at the end.
-    let mut bad = [false; LANES];
-    let mut out = [false; LANES];
-    ring.fill([0.0; LANES]);
+    // `bound`: both stay so (the peak and the ISE only grow, a NaN stays), so they are checked
+    // every few samples, not every one, and at the end.
+    let mut peak = [0.0; L];
+    let mut out = [false; L];
+    ring.fill([0.0; L]);
     let mut head = 0;
     let mut setpoint = lp.setpoint().cursor();
     let mut dist = lp.disturbance().map(|d| (d.profile.cursor(), d.input == DisturbanceInput::PlantInput));
     let horizon = lp.horizon();
     for k in 0..horizon {
         // y_n = D u_{n−d} + C x_n (the input on its way when there is feedthrough). Without
-        // feedthrough the scalar loop's `D·0` and, without a disturbance, its `+ 0` only change
-        // the sign of a zero, which no later operation (no division) can turn into another value.
-        let mut y = [0.0; LANES];
+        // feedthrough the scalar loop's `D·0 + c₀x₀` is `c₀x₀` here, and without a disturbance
+        // its `+ 0`s are left out: they only change the sign of a zero, which no later operation
+        // (no division) can turn into another value.
+        let mut y = [0.0; L];
         if feedthrough {
-            let w_known = ring.get(head).copied().unwrap_or([0.0; LANES]);
-            for l in 0..LANES {
+            let w_known = ring.get(head).copied().unwrap_or([0.0; L]);
+            for l in 0..L {
                 y[l] = d * w_known[l];
             }
-        }
-        for i in 0..N {
-            for l in 0..LANES {
-                y[l] += c[i] * x[i][l];
+            for i in 0..N {
+                for l in 0..L {
+                    y[l] += c[i] * x[i][l];
+                }
+            }
+        } else if N > 0 {
+            for l in 0..L {
+                y[l] = c[0] * x[0][l];
+            }
+            for i in 1..N {
+                for l in 0..L {
+                    y[l] += c[i] * x[i][l];
+                }
             }
         }
         let mut load = 0.0;
@@ -209,47 +281,32 @@ fn run<const N: usize, P: Plant>(
                 *v += out_dist;
             }
         }
-        // NaN or beyond the bound, in one comparison: `!(|y| ≤ B)` is true for NaN.
-        #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        for l in 0..LANES {
-            bad[l] |= !(y[l].abs() <= DIVERGENCE_BOUND);
+        // The largest |y| so far (one `max` a lane). A NaN output is not kept here but needs no
+        // test of its own: it makes this sample's error, hence the ISE, NaN for good, and a NaN
+        // ISE fails `ise ≤ bound`.
+        for l in 0..L {
+            let m = y[l].abs();
+            peak[l] = if m > peak[l] { m } else { peak[l] };
         }
         let r = setpoint.at(k);
-        // The PID of `Pid::update` (its options fixed for the run: one straight-line lane loop
-        // per combination) and the ISE, as in the scalar run.
-        let mut u = [0.0; LANES];
+        // The PID of `Pid::update` and the ISE, as in the scalar run.
+        let mut u = [0.0; L];
         let first = k == 0;
-        match (options.derivative_on, options.anti_windup) {
-            (DerivativeOn::Error, AntiWindup::ClampOnly) => pid.step::<false, 0>(lanes, r, &y, first, &mut u, &mut ise),
-            (DerivativeOn::Error, AntiWindup::Conditional) => {
-                pid.step::<false, 1>(lanes, r, &y, first, &mut u, &mut ise)
-            }
-            (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => {
-                pid.step::<false, 2>(lanes, r, &y, first, &mut u, &mut ise)
-            }
-            (DerivativeOn::Measurement, AntiWindup::ClampOnly) => {
-                pid.step::<true, 0>(lanes, r, &y, first, &mut u, &mut ise)
-            }
-            (DerivativeOn::Measurement, AntiWindup::Conditional) => {
-                pid.step::<true, 1>(lanes, r, &y, first, &mut u, &mut ise)
-            }
-            (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
-                pid.step::<true, 2>(lanes, r, &y, first, &mut u, &mut ise)
-            }
-        }
+        pid.step::<MEAS, AW>(lanes, r, &y, first, &mut u, &mut ise);
         if k % 8 == 7 {
-            for l in 0..LANES {
-                out[l] |= bad[l] | (ise[l] > bound);
+            for l in 0..L {
+                out[l] |= gone(peak[l], ise[l], bound);
             }
             if out.iter().all(|&o| o) {
-                *result = [f64::INFINITY; LANES];
-                return;
+                return [f64::INFINITY; L];
             }
         }
         // u_n (plus a load) into the delay line; x_{n+1} = A x_n + B u_{n−d}.
-        let mut w = [0.0; LANES];
-        for l in 0..LANES {
-            w[l] = u[l] + load;
+        let mut w = u;
+        if dist.is_some() {
+            for l in 0..L {
+                w[l] = u[l] + load;
+            }
         }
         if let Some(slot) = ring.get_mut(head) {
             w = core::mem::replace(slot, w);
@@ -260,7 +317,7 @@ fn run<const N: usize, P: Plant>(
         }
         let xs = x;
         for i in 0..N {
-            for l in 0..LANES {
+            for l in 0..L {
                 let mut acc = b[i] * w[l];
                 for j in 0..N {
                     acc += a[i][j] * xs[j][l];
@@ -269,29 +326,36 @@ fn run<const N: usize, P: Plant>(
             }
         }
     }
-    for l in 0..LANES {
-        result[l] = if out[l] | bad[l] | (ise[l] > bound) { f64::INFINITY } else { ise[l] };
-    }
+    core::array::from_fn(|l| if out[l] | gone(peak[l], ise[l], bound) { f64::INFINITY } else { ise[l] })
+}
+
+/// Whether a lane with output peak `peak` and ISE `ise` so far has diverged (`|y| > B` at some
+/// sample, or a NaN) or passed `bound`: the scalar run has stopped by then.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn gone(peak: f64, ise: f64, bound: f64) -> bool {
+    (peak > DIVERGENCE_BOUND) | !(ise <= bound)
 }
 
 /// The PID's state in every lane.
-struct PidLanes {
-    integral: V,
-    derivative: V,
-    prev_e: V,
-    prev_y: V,
+struct PidLanes<const L: usize> {
+    integral: [f64; L],
+    derivative: [f64; L],
+    prev_e: [f64; L],
+    prev_y: [f64; L],
     /// `(u_min, u_max)`.
     limits: (f64, f64),
     /// `Δt/T_t` of back-calculation.
     tracking: f64,
 }
 
-impl PidLanes {
-    /// `Saturation::apply` as selects: `u_max` from `u ≥ u_max`, `u_min` from `u ≤ u_min` or NaN.
+impl<const L: usize> PidLanes<L> {
+    /// `Saturation::apply` as a `max` and a `min`: `u_min` from `u ≤ u_min` or NaN, then `u_max`
+    /// from that at or above `u_max` (the same value as the scalar clamp, since `u_min < u_max`).
     #[inline(always)]
     fn apply(&self, u: f64) -> f64 {
         let low = if u > self.limits.0 { u } else { self.limits.0 };
-        if u >= self.limits.1 { self.limits.1 } else { low }
+        if low < self.limits.1 { low } else { self.limits.1 }
     }
 
     /// One `Pid::update` in every lane: derivative on the measurement (`MEAS`) or the error,
@@ -300,14 +364,14 @@ impl PidLanes {
     #[inline(always)]
     fn step<const MEAS: bool, const AW: u8>(
         &mut self,
-        lanes: &Lanes,
+        lanes: &Lanes<L>,
         r: f64,
-        y: &V,
+        y: &[f64; L],
         first: bool,
-        u: &mut V,
-        ise: &mut V,
+        u: &mut [f64; L],
+        ise: &mut [f64; L],
     ) {
-        for l in 0..LANES {
+        for l in 0..L {
             let e = r - y[l];
             let delta = if MEAS { -(y[l] - if first { y[l] } else { self.prev_y[l] }) } else { e - self.prev_e[l] };
             self.prev_e[l] = e;
@@ -392,6 +456,15 @@ mod tests {
         lp.simulate_bounded(g, &mut traj, bound).ok().flatten().unwrap_or(f64::INFINITY)
     }
 
+    /// `ise_batch` with the lanes per batch forced to `width`, so both widths run on any machine.
+    fn batch_at(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> Vec<f64> {
+        let (mut ring, mut out) = (Vec::new(), vec![0.0; gains.len()]);
+        for (g, o) in gains.chunks(LANES).zip(out.chunks_mut(LANES)) {
+            assert!(lp.simd_lanes_at(g, bound, &mut ring, o, Some(width)).unwrap());
+        }
+        out
+    }
+
     /// Gains from gentle to unstable, a count that is not a multiple of the lanes.
     fn spread() -> Vec<Gains> {
         (0..37)
@@ -447,8 +520,11 @@ mod tests {
                 for bound in [f64::INFINITY, 40.0] {
                     let mut out = vec![0.0; gains.len()];
                     lp.ise_batch(&gains, bound, &mut out).unwrap();
-                    for (gi, o) in gains.iter().zip(&out) {
-                        assert_eq!(scalar(&mut lp, *gi, bound).to_bits(), o.to_bits(), "{g:?} {gi:?} {bound}");
+                    let (eight, sixteen) = (batch_at(&lp, &gains, bound, 8), batch_at(&lp, &gains, bound, 16));
+                    for (i, gi) in gains.iter().enumerate() {
+                        let want = scalar(&mut lp, *gi, bound).to_bits();
+                        assert_eq!(want, out[i].to_bits(), "{g:?} {gi:?} {bound}");
+                        assert_eq!((want, want), (eight[i].to_bits(), sixteen[i].to_bits()), "{g:?} {gi:?} {bound}");
                     }
                 }
             }
@@ -475,8 +551,10 @@ mod tests {
         let gains: Vec<Gains> = (0..20).map(|k| Gains::new(5.0 * k as f64, 4.0, 1.0).unwrap()).collect();
         let mut out = vec![0.0; gains.len()];
         lp.ise_batch(&gains, f64::INFINITY, &mut out).unwrap();
-        for (g, o) in gains.iter().zip(&out) {
-            assert_eq!(scalar(&mut lp, *g, f64::INFINITY).to_bits(), o.to_bits(), "{g:?}");
+        let (eight, sixteen) = (batch_at(&lp, &gains, f64::INFINITY, 8), batch_at(&lp, &gains, f64::INFINITY, 16));
+        for (i, g) in gains.iter().enumerate() {
+            let want = scalar(&mut lp, *g, f64::INFINITY).to_bits();
+            assert_eq!((want, want, want), (out[i].to_bits(), eight[i].to_bits(), sixteen[i].to_bits()), "{g:?}");
         }
         assert!(out.iter().filter(|v| v.is_infinite()).count() > 5, "{out:?}");
     }
