@@ -156,24 +156,34 @@ impl<P: Plant, const L: usize> pulp::WithSimd for Kernel<'_, P, L> {
     }
 }
 
-/// Each lane's PID coefficients, from the scalar [`Pid`] itself (so they are its very numbers).
+/// Each lane's PID coefficients, computed as the scalar [`Pid`] computes its own (so they are
+/// its very numbers).
 struct Lanes<const L: usize> {
     kp: [f64; L],
     ki: [f64; L],
     kd_gain: [f64; L],
     filter_a: f64,
+    /// No derivative filter, and no lane's `Kd/Δt · Δe` can overflow while its output stays
+    /// within [`DIVERGENCE_BOUND`]: then the scalar loop's `0 · D_{n−1}` is always a zero, and
+    /// the derivative term is `Kd/Δt · Δe` alone.
+    plain_derivative: bool,
 }
 
 impl<const L: usize> Lanes<L> {
     /// Up to `L` gain triples; a short batch repeats its last triple in the spare lanes.
     fn new<P: Plant>(lp: &ClosedLoop<P>, gains: &[Gains]) -> Result<Self> {
+        // The options, Δt and limits are the same for every lane: `Pid::new` checks them once.
+        Pid::new(gains[0], lp.options(), lp.dt(), Some(lp.actuator()))?;
         let (mut kp, mut ki, mut kd_gain, mut filter_a) = ([0.0; L], [0.0; L], [0.0; L], 0.0);
         for l in 0..L {
             let g = gains[l.min(gains.len() - 1)];
-            let pid = Pid::new(g, lp.options(), lp.dt(), Some(lp.actuator()))?;
-            [kp[l], ki[l], kd_gain[l], filter_a] = pid.coefficients();
+            [kp[l], ki[l], kd_gain[l], filter_a] = Pid::coefficients_of(g, &lp.options(), lp.dt());
         }
-        Ok(Self { kp, ki, kd_gain, filter_a })
+        // While a lane is alive |y| ≤ B at every sample, so |Δe| ≤ 2 (B + max |r|) and
+        // |Δy| ≤ 2B.
+        let delta_max = 2.0 * (DIVERGENCE_BOUND + lp.setpoint().max_abs());
+        let plain_derivative = filter_a == 0.0 && kd_gain.iter().all(|k| (k.abs() * delta_max).is_finite());
+        Ok(Self { kp, ki, kd_gain, filter_a, plain_derivative })
     }
 }
 
@@ -376,7 +386,11 @@ impl<const L: usize> PidLanes<L> {
             let delta = if MEAS { -(y[l] - if first { y[l] } else { self.prev_y[l] }) } else { e - self.prev_e[l] };
             self.prev_e[l] = e;
             self.prev_y[l] = y[l];
-            let dd = lanes.filter_a * self.derivative[l] + lanes.kd_gain[l] * delta;
+            let dd = if lanes.plain_derivative {
+                lanes.kd_gain[l] * delta
+            } else {
+                lanes.filter_a * self.derivative[l] + lanes.kd_gain[l] * delta
+            };
             self.derivative[l] = dd;
             let p = lanes.kp[l] * e;
             let candidate = self.integral[l] + lanes.ki[l] * e;
@@ -465,7 +479,8 @@ mod tests {
         out
     }
 
-    /// Gains from gentle to unstable, a count that is not a multiple of the lanes.
+    /// Gains from gentle to unstable (and one absurd `Kd`), a count that is not a multiple of the
+    /// lanes.
     fn spread() -> Vec<Gains> {
         (0..37)
             .map(|k| {
@@ -473,6 +488,9 @@ mod tests {
                 Gains::new(0.3 * k, 2.0 + (k * 1.7) % 13.0, (k * 0.9) % 6.0).unwrap()
             })
             .chain([Gains::new(1.0, f64::INFINITY, 0.0).unwrap(), Gains::new(0.0, 1.0, 0.0).unwrap()])
+            // Kd/Δt overflows to ∞: the derivative term is ±∞ or NaN from the first sample, and
+            // without a filter the scalar loop's `0 · D_{n−1}` is then NaN, not a zero.
+            .chain([Gains::new(1.0, 4.0, 1e308).unwrap()])
             .collect()
     }
 
@@ -547,8 +565,11 @@ mod tests {
             input: DisturbanceInput::Output,
             profile: Profile::steps(0.0, &[(50, 1.0)]).unwrap(),
         });
-        // Kp = 50 on a loop that barely limits u: most of these diverge.
-        let gains: Vec<Gains> = (0..20).map(|k| Gains::new(5.0 * k as f64, 4.0, 1.0).unwrap()).collect();
+        // Kp = 50 on a loop that barely limits u: most of these diverge. The last batch has a
+        // Kd whose `Kd/Δt · Δe` can overflow, so it runs the derivative's full recurrence
+        // (`0 · ∞` is NaN), which the first two batches (no filter) skip.
+        let mut gains: Vec<Gains> = (0..40).map(|k| Gains::new(2.5 * k as f64, 4.0, 1.0).unwrap()).collect();
+        gains.extend([Gains::new(1e-3, 4.0, 1e303).unwrap(), Gains::new(1e300, 1.0, 1.0).unwrap()]);
         let mut out = vec![0.0; gains.len()];
         lp.ise_batch(&gains, f64::INFINITY, &mut out).unwrap();
         let (eight, sixteen) = (batch_at(&lp, &gains, f64::INFINITY, 8), batch_at(&lp, &gains, f64::INFINITY, 16));

@@ -86,6 +86,11 @@ impl Profile {
         self.steps.iter().take_while(|(m, _)| *m <= n).last().map_or(self.initial, |&(_, v)| v)
     }
 
+    /// The largest `|value|` over the profile.
+    pub(crate) fn max_abs(&self) -> f64 {
+        self.steps.iter().fold(self.initial.abs(), |m, &(_, v)| m.max(v.abs()))
+    }
+
     /// The value after the last step.
     pub fn final_value(&self) -> f64 {
         self.steps.last().map_or(self.initial, |&(_, v)| v)

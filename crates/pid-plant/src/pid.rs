@@ -160,18 +160,13 @@ impl Pid {
                 expected: "actuator limits for conditional integration or back-calculation",
             });
         }
-        let (kp, ki, kd) = (gains.kp(), gains.ki(), gains.kd());
-        let ki = match options.integral {
-            IntegralSum::PlainSum => ki,
-            IntegralSum::Rectangle => ki * dt,
-        };
-        let filter_a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
+        let [kp, ki, kd_gain, filter_a] = Self::coefficients_of(gains, &options, dt);
         Ok(Self {
             kp,
             ki,
             dt,
             filter_a,
-            kd_gain: (1.0 - filter_a) * kd / dt,
+            kd_gain,
             options,
             limits,
             integral: 0.0,
@@ -181,10 +176,17 @@ impl Pid {
         })
     }
 
-    /// `[Kp, Ki (per sample), Kd/Δt after the filter, the filter's pole]`: what the batched loop
-    /// runs in each lane.
-    pub(crate) fn coefficients(&self) -> [f64; 4] {
-        [self.kp, self.ki, self.kd_gain, self.filter_a]
+    /// `[Kp, Ki (per sample), Kd/Δt after the filter, the filter's pole]` of a controller whose
+    /// `options` and `dt` [`Pid::new`] has accepted: its very numbers, and what the batched loop
+    /// runs in each lane (which validates the options once per batch, not once per lane).
+    pub(crate) fn coefficients_of(gains: Gains, options: &PidOptions, dt: f64) -> [f64; 4] {
+        let (kp, ki, kd) = (gains.kp(), gains.ki(), gains.kd());
+        let ki = match options.integral {
+            IntegralSum::PlainSum => ki,
+            IntegralSum::Rectangle => ki * dt,
+        };
+        let filter_a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
+        [kp, ki, (1.0 - filter_a) * kd / dt, filter_a]
     }
 
     /// Back to rest: zero integral, zero derivative state, `e_{−1} = 0`.
