@@ -35,21 +35,34 @@ pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: 
         && x.ncols() > 1
         && let (Some(x), Some(w)) = (x.try_as_row_major(), w.try_as_row_major())
     {
-        arch().dispatch(
-            #[inline(always)]
-            || {
-                for r in 0..z.nrows() {
-                    let xr = x.row(r).as_slice();
-                    for c in 0..z.ncols() {
-                        z[(r, c)] += dot(w.row(c).as_slice(), xr);
-                    }
-                }
-            },
-        );
+        arch().dispatch(Dots { w, x, z });
         return;
     }
     matmul(z.rb_mut(), Accum::Add, x, w.transpose(), 1.0, Par::Seq);
     clear_upper_state();
+}
+
+/// `Z += X Wᵀ` as [`dot`] products, compiled inside pulp's dispatch (a struct, not a closure:
+/// a closure's body can stay a function of its own, compiled without the machine's FMA, where
+/// every `mul_add` is a library call).
+struct Dots<'a, 'z> {
+    w: MatRef<'a, f64, usize, usize, isize, faer::ContiguousFwd>,
+    x: MatRef<'a, f64, usize, usize, isize, faer::ContiguousFwd>,
+    z: MatMut<'z, f64>,
+}
+
+impl pulp::WithSimd for Dots<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Dots { w, x, mut z } = self;
+        for r in 0..z.nrows() {
+            let xr = x.row(r).as_slice();
+            for c in 0..z.ncols() {
+                z[(r, c)] += dot(w.row(c).as_slice(), xr);
+            }
+        }
+    }
 }
 
 /// `Σ_k a_k b_k` in a fixed order at any vector width: faer 0.24's order on AVX2 (so the
@@ -185,10 +198,15 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
         for n in [2, 3, 7, 16, 33, 64, 65, 128, 131] {
             let (a, b) = vectors(n, &mut rng);
-            let vector = arch().dispatch(
+            struct Dot<'a>(&'a [f64], &'a [f64]);
+            impl pulp::WithSimd for Dot<'_> {
+                type Output = f64;
                 #[inline(always)]
-                || dot(&a, &b),
-            );
+                fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+                    dot(self.0, self.1)
+                }
+            }
+            let vector = arch().dispatch(Dot(&a, &b));
             assert_eq!(vector.to_bits(), dot(&a, &b).to_bits(), "n = {n}");
         }
     }
