@@ -517,8 +517,13 @@ impl Emtd3 {
         let beta = self.temperature(t);
         let (gamma, tau, update) = (self.cfg.gamma, self.cfg.tau, self.counters.updates);
 
-        // Line 13: randomly select a batch B = {(s, a, r, s')} from D.
-        buffer.sample(b, &mut self.rng, &mut self.s.batch)?;
+        // Line 13: randomly select a batch B = {(s, a, r, s')} from D (without s' at γ = 0,
+        // where nothing reads it: the same draws).
+        if gamma == 0.0 {
+            buffer.sample_without_next(b, &mut self.rng, &mut self.s.batch)?;
+        } else {
+            buffer.sample(b, &mut self.rng, &mut self.s.batch)?;
+        }
         self.s.size(b, ad);
 
         // Lines 14–18: the target y for the Q-values. With γ = 0 it is the reward itself, and

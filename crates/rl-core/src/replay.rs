@@ -88,6 +88,26 @@ pub trait ReplayBuffer {
     /// Fills `batch` with `batch_size` transitions drawn from `rng`. Errors on an empty buffer or
     /// `batch_size = 0`. Allocation-free when `batch` already has the size.
     fn sample(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()>;
+    /// As [`ReplayBuffer::sample`] (the same draws from `rng`, so the same transitions), for a
+    /// learner that never reads `s'` — a one-step target (`γ = 0`): `batch.next_observations`
+    /// may be left as it was. The default samples everything.
+    ///
+    /// ```
+    /// use rl_core::{Batch, ReplayBuffer, Transition, UniformReplay};
+    /// use rand::SeedableRng;
+    /// let mut buf = UniformReplay::new(10, 1, 1)?;
+    /// buf.push(Transition { observation: &[1.0], action: &[0.5], reward: -3.0, next_observation: &[2.0], terminated: false })?;
+    /// let (mut all, mut some) = (Batch::default(), Batch::default());
+    /// buf.sample(2, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1), &mut all)?;
+    /// buf.sample_without_next(2, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1), &mut some)?;
+    /// assert_eq!((&all.observations, &all.rewards), (&some.observations, &some.rewards));
+    /// assert_eq!(all.next_observations, [2.0, 2.0]);
+    /// assert_eq!(some.next_observations, [0.0, 0.0]); // as `Batch::resize` left it
+    /// # Ok::<(), rl_core::RlError>(())
+    /// ```
+    fn sample_without_next(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()> {
+        self.sample(batch_size, rng, batch)
+    }
 }
 
 /// A ring buffer over contiguous storage; uniform sampling **with replacement** (so a batch may
@@ -286,6 +306,17 @@ impl ReplayBuffer for UniformReplay {
     }
 
     fn sample(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()> {
+        self.sample_fields::<true>(batch_size, rng, batch)
+    }
+
+    fn sample_without_next(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()> {
+        self.sample_fields::<false>(batch_size, rng, batch)
+    }
+}
+
+impl UniformReplay {
+    /// [`ReplayBuffer::sample`], copying the next observations only if `NEXT`.
+    fn sample_fields<const NEXT: bool>(&self, batch_size: usize, rng: &mut dyn Rng, batch: &mut Batch) -> Result<()> {
         if self.len == 0 {
             return Err(RlError::EmptyBuffer);
         }
@@ -300,7 +331,10 @@ impl ReplayBuffer for UniformReplay {
             batch.observations[k * o..(k + 1) * o].copy_from_slice(&self.observations[i * o..(i + 1) * o]);
             batch.actions[k * a..(k + 1) * a].copy_from_slice(&self.actions[i * a..(i + 1) * a]);
             batch.rewards[k] = self.rewards[i];
-            batch.next_observations[k * o..(k + 1) * o].copy_from_slice(&self.next_observations[i * o..(i + 1) * o]);
+            if NEXT {
+                batch.next_observations[k * o..(k + 1) * o]
+                    .copy_from_slice(&self.next_observations[i * o..(i + 1) * o]);
+            }
             batch.dones[k] = self.dones[i];
         }
         Ok(())

@@ -53,6 +53,35 @@ fn t<'a>(o: &'a [f64], a: &'a [f64], r: f64) -> Transition<'a> {
 }
 
 #[test]
+fn sampling_without_next_draws_the_same_transitions_and_leaves_next_alone() {
+    let mut b = UniformReplay::new(30, 2, 1).unwrap();
+    for r in 0..30 {
+        let (o, n) = ([r as f64, -1.0], [r as f64 + 0.5, 7.0]);
+        let tr = Transition {
+            observation: &o,
+            action: &[0.1 * r as f64],
+            reward: r as f64,
+            next_observation: &n,
+            terminated: r % 7 == 0,
+        };
+        b.push(tr).unwrap();
+    }
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(3), ChaCha8Rng::seed_from_u64(3));
+    let (mut all, mut some) = (Batch::new(16, 2, 1), Batch::new(16, 2, 1));
+    some.next_observations.fill(-9.0);
+    b.sample(16, &mut r1, &mut all).unwrap();
+    b.sample_without_next(16, &mut r2, &mut some).unwrap();
+    assert_eq!(
+        (&all.observations, &all.actions, &all.rewards, &all.dones),
+        (&some.observations, &some.actions, &some.rewards, &some.dones)
+    );
+    assert!(some.next_observations.iter().all(|&v| v == -9.0));
+    // The next observation of row k is its observation plus one half, and the rng streams agree.
+    assert!(all.next_observations.chunks(2).zip(all.observations.chunks(2)).all(|(n, o)| n[0] == o[0] + 0.5));
+    assert_eq!(rand::Rng::next_u64(&mut r1), rand::Rng::next_u64(&mut r2));
+}
+
+#[test]
 fn ring_buffer_overwrites_the_oldest_first() {
     let mut b = UniformReplay::new(3, 1, 1).unwrap();
     for r in 0..5 {
