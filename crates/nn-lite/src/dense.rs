@@ -5,25 +5,19 @@
 //! * forward: `Z = X Wᵀ + 1 bᵀ`
 //! * backward: `∂W += Δᵀ X`, `∂b += Σ_rows Δ`, `∂X = Δ W`
 //!
-//! Every product is one `faer::linalg::matmul::matmul` into a preallocated output with
-//! `Par::Seq`: at RL's shapes (tens of rows, ≤ 256 columns) threading costs more than it saves.
+//! Every product is one [`product`]: faer's `matmul` into a preallocated output with `Par::Seq`
+//! (at RL's shapes, tens of rows and ≤ 256 columns, threading costs more than it saves), except
+//! where faer would compute dot products, which [`dot`] computes in a fixed order.
 //!
-//! After the products, [`clear_upper_state`] runs: faer 0.24's x86 GEMM kernels return with the
-//! upper halves of the vector registers dirty, and every legacy-SSE instruction after that
+//! After faer's products, [`clear_upper_state`] runs: faer 0.24's x86 GEMM kernels return with
+//! the upper halves of the vector registers dirty, and every legacy-SSE instruction after that
 //! (all of this workspace's own floating-point code, compiled for baseline x86-64) then carries
 //! a false dependency, several times slower (measured in `docs/PERFORMANCE.md`).
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::{Accum, ContiguousFwd, MatMut, MatRef, Par};
 
 /// `Z = X Wᵀ + 1 bᵀ`.
-///
-/// A product with one row or one column (acting on one observation; a critic's `64 → 1` output
-/// layer) and an inner dimension above 1 is a set of dot products: they run here, in [`dot`]'s
-/// fixed order, rather than in faer, whose dot products sum in an order that depends on the
-/// vector width pulp selects (so on the features cargo unifies into pulp from anywhere in the
-/// build). With an inner dimension of 1 faer forms each entry with one multiply-add, the same
-/// at any width.
 #[inline]
 pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: MatMut<'_, f64>) {
     for r in 0..z.nrows() {
@@ -31,36 +25,110 @@ pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: 
             z[(r, c)] = bc;
         }
     }
-    if (z.nrows() == 1 || z.ncols() == 1)
-        && x.ncols() > 1
-        && let (Some(x), Some(w)) = (x.try_as_row_major(), w.try_as_row_major())
-    {
-        arch().dispatch(Dots { w, x, z });
-        return;
-    }
-    matmul(z.rb_mut(), Accum::Add, x, w.transpose(), 1.0, Par::Seq);
-    clear_upper_state();
+    product(z, Accum::Add, x, w.transpose());
 }
 
-/// `Z += X Wᵀ` as [`dot`] products, compiled inside pulp's dispatch (a struct, not a closure:
-/// a closure's body can stay a function of its own, compiled without the machine's FMA, where
-/// every `mul_add` is a library call).
-struct Dots<'a, 'z> {
-    w: MatRef<'a, f64, usize, usize, isize, faer::ContiguousFwd>,
-    x: MatRef<'a, f64, usize, usize, isize, faer::ContiguousFwd>,
-    z: MatMut<'z, f64>,
+/// Accumulates `∂W += Δᵀ X`, `∂b += Σ Δ` (when given) and writes `∂X = Δ W` (when given).
+#[inline]
+pub(crate) fn backward(
+    w: MatRef<'_, f64>,
+    x: MatRef<'_, f64>,
+    delta: MatRef<'_, f64>,
+    grads: Option<(MatMut<'_, f64>, &mut [f64])>,
+    dx: Option<MatMut<'_, f64>>,
+) {
+    if let Some((dw, db)) = grads {
+        product(dw, Accum::Add, delta.transpose(), x);
+        for r in 0..delta.nrows() {
+            for (c, g) in db.iter_mut().enumerate() {
+                *g += delta[(r, c)];
+            }
+        }
+    }
+    if let Some(dx) = dx {
+        product(dx, Accum::Replace, delta, w);
+    }
+}
+
+/// `dst = lhs · rhs` (`Accum::Replace`) or `dst += lhs · rhs` (`Accum::Add`), as faer 0.24's
+/// `matmul` computes it, except for the products faer computes as dot products: a `dst` of one
+/// column whose `lhs` has contiguous rows and `rhs` a contiguous column, or of one row whose
+/// `rhs` has contiguous columns and `lhs` a contiguous row — acting on one observation, a
+/// critic's `64 → 1` output layer, the input gradient of a layer with one input — and which
+/// faer does not take as column-major matrix–vector products first (those sum element-wise, the
+/// same at any width). Those run here, in [`dot`]'s fixed order: faer's dot products sum in an
+/// order that follows the vector width pulp selects, so on the pulp features cargo unifies from
+/// anywhere in the build.
+fn product(mut dst: MatMut<'_, f64>, accum: Accum, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
+    match dot_operands(dst.rb(), lhs, rhs) {
+        Some((rows, cols, one_column)) => {
+            arch().dispatch(Dots { rows, cols, dst, add: accum == Accum::Add, one_column });
+        }
+        None => {
+            matmul(dst.rb_mut(), accum, lhs, rhs, 1.0, Par::Seq);
+            clear_upper_state();
+        }
+    }
+}
+
+/// A view whose rows are contiguous.
+type Rows<'a> = MatRef<'a, f64, usize, usize, isize, ContiguousFwd>;
+
+/// The operands of [`Dots`] when faer would compute `dst = lhs · rhs` as dot products; `None`
+/// when it would not. faer's order of tests (`matmul_imp`): one column, then one row; in each,
+/// the column-major matrix–vector product (left to faer) before the dot products.
+fn dot_operands<'a>(
+    dst: MatRef<'_, f64>,
+    lhs: MatRef<'a, f64>,
+    rhs: MatRef<'a, f64>,
+) -> Option<(Rows<'a>, Rows<'a>, bool)> {
+    let strides =
+        [dst.row_stride(), dst.col_stride(), lhs.row_stride(), lhs.col_stride(), rhs.row_stride(), rhs.col_stride()];
+    // faer reverses negative strides first, and returns early without an inner dimension.
+    if lhs.ncols() == 0 || strides.iter().any(|&s| s < 0) {
+        return None;
+    }
+    if dst.ncols() == 1 {
+        if dst.row_stride() == 1 && lhs.row_stride() == 1 {
+            return None;
+        }
+        if let (Some(l), Some(r)) = (lhs.try_as_row_major(), rhs.try_as_col_major()) {
+            return Some((l, r.transpose(), true));
+        }
+    }
+    if dst.nrows() == 1 {
+        if dst.col_stride() == 1 && rhs.col_stride() == 1 {
+            return None;
+        }
+        if let (Some(l), Some(r)) = (lhs.try_as_row_major(), rhs.try_as_col_major()) {
+            return Some((r.transpose(), l, false));
+        }
+    }
+    None
+}
+
+/// The dot products of [`product`]: entry `i` of a one-column `dst` is `dot(rows_i, cols_0)`,
+/// entry `j` of a one-row `dst` is `dot(rows_j, cols_0)`; added to `dst` or written. Compiled
+/// inside pulp's dispatch (a struct, not a closure: a closure's body can stay a function of its
+/// own, compiled without the machine's FMA, where every `mul_add` is a library call).
+struct Dots<'a, 'd> {
+    rows: MatRef<'a, f64, usize, usize, isize, ContiguousFwd>,
+    cols: MatRef<'a, f64, usize, usize, isize, ContiguousFwd>,
+    dst: MatMut<'d, f64>,
+    add: bool,
+    one_column: bool,
 }
 
 impl pulp::WithSimd for Dots<'_, '_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Dots { w, x, mut z } = self;
-        for r in 0..z.nrows() {
-            let xr = x.row(r).as_slice();
-            for c in 0..z.ncols() {
-                z[(r, c)] += dot(w.row(c).as_slice(), xr);
-            }
+        let Dots { rows, cols, mut dst, add, one_column } = self;
+        let other = cols.row(0).as_slice();
+        for i in 0..rows.nrows() {
+            let v = dot(rows.row(i).as_slice(), other);
+            let at = if one_column { (i, 0) } else { (0, i) };
+            dst[at] = if add { dst[at] + v } else { v };
         }
     }
 }
@@ -106,30 +174,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (t[0] + t[2]) + (t[1] + t[3])
 }
 
-/// Accumulates `∂W += Δᵀ X`, `∂b += Σ Δ` (when given) and writes `∂X = Δ W` (when given).
-#[inline]
-pub(crate) fn backward(
-    w: MatRef<'_, f64>,
-    x: MatRef<'_, f64>,
-    delta: MatRef<'_, f64>,
-    grads: Option<(MatMut<'_, f64>, &mut [f64])>,
-    dx: Option<MatMut<'_, f64>>,
-) {
-    if let Some((dw, db)) = grads {
-        matmul(dw, Accum::Add, delta.transpose(), x, 1.0, Par::Seq);
-        for r in 0..delta.nrows() {
-            for (c, g) in db.iter_mut().enumerate() {
-                *g += delta[(r, c)];
-            }
-        }
-    }
-    if let Some(dx) = dx {
-        matmul(dx, Accum::Replace, delta, w, 1.0, Par::Seq);
-    }
-    clear_upper_state();
-}
-
-use faer::reborrow::ReborrowMut as _;
+use faer::reborrow::{Reborrow as _, ReborrowMut as _};
 
 /// The best instruction set of this CPU, detected once.
 pub(crate) fn arch() -> pulp::Arch {
