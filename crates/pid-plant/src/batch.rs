@@ -528,14 +528,14 @@ mod tests {
             for o in options {
                 let plant = DiscretePlant::new(g, 0.5, Discretisation::Zoh, DelayRounding::Exact).unwrap();
                 let sp = Profile::steps(1.0, &[(60, -0.5)]).unwrap();
-                let mut lp = ClosedLoop::new(plant, Saturation::new(-3.0, 4.0).unwrap(), o, sp, 150)
-                    .unwrap()
-                    .with_disturbance(Disturbance {
-                        input: DisturbanceInput::PlantInput,
-                        profile: Profile::steps(0.0, &[(100, 0.3)]).unwrap(),
-                    });
+                let plain = ClosedLoop::new(plant, Saturation::new(-3.0, 4.0).unwrap(), o, sp, 150).unwrap();
+                let loaded = plain.clone().with_disturbance(Disturbance {
+                    input: DisturbanceInput::PlantInput,
+                    profile: Profile::steps(0.0, &[(100, 0.3)]).unwrap(),
+                });
                 let gains = spread();
-                for bound in [f64::INFINITY, 40.0] {
+                // Without a disturbance the lanes leave out the scalar loop's `+ 0`s.
+                for (mut lp, bound) in [(plain, f64::INFINITY), (loaded.clone(), f64::INFINITY), (loaded, 40.0)] {
                     let mut out = vec![0.0; gains.len()];
                     lp.ise_batch(&gains, bound, &mut out).unwrap();
                     let (eight, sixteen) = (batch_at(&lp, &gains, bound, 8), batch_at(&lp, &gains, bound, 16));
