@@ -44,22 +44,16 @@ impl Activation {
     /// `a = σ(z)` element-wise (the variant is matched once, outside the loop; `tanh` is
     /// [`crate::tanh`], compiled for the machine's vector unit).
     pub fn apply_slice(self, z: &[f64], a: &mut [f64]) {
-        let pairs = a.iter_mut().zip(z);
         match self {
-            Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
-            Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
             Activation::Tanh => crate::fastmath::tanh_slice(z, a),
-            Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
+            _ => crate::dense::arch().dispatch(Apply { kind: self, z, a }),
         }
     }
 
     /// `d ← d ⊙ σ'(z)` element-wise, given `z` and `a = σ(z)`.
     pub fn backward_slice(self, z: &[f64], a: &[f64], d: &mut [f64]) {
-        match self {
-            Activation::Identity => {}
-            Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| *d = if z > 0.0 { *d } else { 0.0 }),
-            Activation::Tanh => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= 1.0 - a * a),
-            Activation::Sigmoid => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= a * (1.0 - a)),
+        if self != Activation::Identity {
+            crate::dense::arch().dispatch(Grad { kind: self, z, a, d });
         }
     }
 
@@ -71,6 +65,50 @@ impl Activation {
             Activation::Relu => f64::from(u8::from(z > 0.0)),
             Activation::Tanh => 1.0 - a * a,
             Activation::Sigmoid => a * (1.0 - a),
+        }
+    }
+}
+
+/// [`Activation::apply_slice`] compiled inside pulp's dispatch for the machine's vector unit
+/// (element-wise, so the same bits at any width; a struct, so it is inlined there).
+struct Apply<'a> {
+    kind: Activation,
+    z: &'a [f64],
+    a: &'a mut [f64],
+}
+
+impl pulp::WithSimd for Apply<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let pairs = self.a.iter_mut().zip(self.z);
+        match self.kind {
+            Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
+            Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
+            Activation::Tanh => pairs.for_each(|(a, &z)| *a = crate::tanh(z)),
+            Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
+        }
+    }
+}
+
+/// [`Activation::backward_slice`] inside pulp's dispatch, as [`Apply`].
+struct Grad<'a> {
+    kind: Activation,
+    z: &'a [f64],
+    a: &'a [f64],
+    d: &'a mut [f64],
+}
+
+impl pulp::WithSimd for Grad<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Grad { kind, z, a, d } = self;
+        match kind {
+            Activation::Identity => {}
+            Activation::Relu => d.iter_mut().zip(z).for_each(|(d, &z)| *d = if z > 0.0 { *d } else { 0.0 }),
+            Activation::Tanh => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= 1.0 - a * a),
+            Activation::Sigmoid => d.iter_mut().zip(a).for_each(|(d, &a)| *d *= a * (1.0 - a)),
         }
     }
 }

@@ -21,8 +21,9 @@ use faer::{Accum, ContiguousFwd, MatMut, MatRef, Par};
 #[inline]
 pub(crate) fn forward(w: MatRef<'_, f64>, b: &[f64], x: MatRef<'_, f64>, mut z: MatMut<'_, f64>) {
     for r in 0..z.nrows() {
-        for (c, &bc) in b.iter().enumerate() {
-            z[(r, c)] = bc;
+        match z.rb_mut().row_mut(r).try_as_row_major_mut() {
+            Some(row) => row.as_slice_mut().copy_from_slice(b),
+            None => (0..b.len()).for_each(|c| z[(r, c)] = b[c]),
         }
     }
     product(z, Accum::Add, x, w.transpose());
@@ -39,14 +40,36 @@ pub(crate) fn backward(
 ) {
     if let Some((dw, db)) = grads {
         product(dw, Accum::Add, delta.transpose(), x);
-        for r in 0..delta.nrows() {
-            for (c, g) in db.iter_mut().enumerate() {
-                *g += delta[(r, c)];
+        match delta.try_as_row_major() {
+            Some(delta) => arch().dispatch(BiasGrad { delta, db }),
+            None => {
+                for r in 0..delta.nrows() {
+                    for (c, g) in db.iter_mut().enumerate() {
+                        *g += delta[(r, c)];
+                    }
+                }
             }
         }
     }
     if let Some(dx) = dx {
         product(dx, Accum::Replace, delta, w);
+    }
+}
+
+/// `∂b += Σ_rows Δ`, row after row (the same order as a plain loop), inside pulp's dispatch so
+/// each row's additions run in the machine's vector unit.
+struct BiasGrad<'a, 'g> {
+    delta: Rows<'a>,
+    db: &'g mut [f64],
+}
+
+impl pulp::WithSimd for BiasGrad<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        for r in 0..self.delta.nrows() {
+            self.db.iter_mut().zip(self.delta.row(r).as_slice()).for_each(|(g, &d)| *g += d);
+        }
     }
 }
 
