@@ -135,8 +135,8 @@ fn dot_operands<'a>(
 /// inside pulp's dispatch (a struct, not a closure: a closure's body can stay a function of its
 /// own, compiled without the machine's FMA, where every `mul_add` is a library call).
 struct Dots<'a, 'd> {
-    rows: MatRef<'a, f64, usize, usize, isize, ContiguousFwd>,
-    cols: MatRef<'a, f64, usize, usize, isize, ContiguousFwd>,
+    rows: Rows<'a>,
+    cols: Rows<'a>,
     dst: MatMut<'d, f64>,
     add: bool,
     one_column: bool,
@@ -156,8 +156,8 @@ impl pulp::WithSimd for Dots<'_, '_> {
     }
 }
 
-/// `Σ_k a_k b_k` in a fixed order at any vector width: faer 0.24's order on AVX2 (so the
-/// workspace's published results, made with faer's dot products on AVX2 machines, keep their bits).
+/// `Σ_k a_k b_k` in a fixed order at any vector width: faer 0.24's order with pulp's AVX2 level
+/// (the level at which the workspace's published results were made, so they keep their bits).
 ///
 /// The terms go four at a time into sixteen partial sums, `s[j][l]`, by fused multiply-adds: the
 /// terms `16 i + 4 j + l` into `s[j][l]`; the one to three groups of four left after the last
