@@ -44,10 +44,7 @@ impl Activation {
     /// `a = σ(z)` element-wise (the variant is matched once, outside the loop; `tanh` is
     /// [`crate::tanh`], compiled for the machine's vector unit).
     pub fn apply_slice(self, z: &[f64], a: &mut [f64]) {
-        match self {
-            Activation::Tanh => crate::fastmath::tanh_slice(z, a),
-            _ => crate::dense::arch().dispatch(Apply { kind: self, z, a }),
-        }
+        crate::dense::arch().dispatch(Apply { kind: self, z, a });
     }
 
     /// `d ← d ⊙ σ'(z)` element-wise, given `z` and `a = σ(z)`.
@@ -85,7 +82,8 @@ impl pulp::WithSimd for Apply<'_> {
         match self.kind {
             Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
             Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
-            Activation::Tanh => pairs.for_each(|(a, &z)| *a = crate::tanh(z)),
+            // In blocks of 16, whose polynomial chains interleave.
+            Activation::Tanh => crate::fastmath::tanh_slice(self.z, self.a),
             Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
         }
     }
