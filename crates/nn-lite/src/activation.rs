@@ -78,13 +78,13 @@ impl pulp::WithSimd for Apply<'_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let pairs = self.a.iter_mut().zip(self.z);
-        match self.kind {
-            Activation::Identity => pairs.for_each(|(a, &z)| *a = z),
-            Activation::Relu => pairs.for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
+        let Apply { kind, z, a } = self;
+        match kind {
+            Activation::Identity => a.iter_mut().zip(z).for_each(|(a, &z)| *a = z),
+            Activation::Relu => a.iter_mut().zip(z).for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
             // In blocks of 16, whose polynomial chains interleave.
-            Activation::Tanh => crate::fastmath::tanh_slice(self.z, self.a),
-            Activation::Sigmoid => pairs.for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
+            Activation::Tanh => crate::fastmath::tanh_slice(z, a),
+            Activation::Sigmoid => a.iter_mut().zip(z).for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
         }
     }
 }
