@@ -1,13 +1,15 @@
-//! A network's bits do not depend on the x86-64 machine, as long as it has AVX2 and FMA: a
-//! forward and a backward pass at the shapes the agents use, hashed, equal the values recorded on
-//! an Intel Xeon with AVX-512. The same values came out under QEMU's emulation of a Haswell
-//! (AVX2 and FMA, no AVX-512), where faer's products take their AVX2 kernels and pulp its AVX2
-//! level; without FMA (QEMU's Haswell with AVX, AVX2 and FMA removed) every hash differs, because
-//! faer's products then round each multiplication and each addition.
+//! A network's bits do not depend on the machine, as long as it has fused multiply-adds in its
+//! vector unit: a forward and a backward pass at the shapes the agents use, hashed, equal the
+//! values recorded on an Intel Xeon with AVX-512. The same values came out under QEMU's
+//! emulation of a Haswell (AVX2 and FMA, no AVX-512), where faer's products take their AVX2
+//! kernels and pulp its AVX2 level, and under QEMU's emulation of a 64-bit Arm CPU (NEON).
+//! Without FMA (QEMU's Haswell with AVX, AVX2 and FMA removed) every hash differs, because faer's
+//! products then round each multiplication and each addition.
 //!
 //! This is what makes a published result reproducible on another machine: training is chaotic,
 //! and one different last bit in a layer's output becomes a different policy after a few hundred
-//! updates. On a machine without AVX2 and FMA (or not x86-64) the test says so and checks nothing.
+//! updates. On an x86-64 machine without AVX2 and FMA, or another architecture than x86-64 and
+//! aarch64, the test says so and checks nothing.
 
 use faer::MatRef;
 use nn_lite::{Activation, MlpConfig, Workspace};
@@ -51,13 +53,16 @@ const RECORDED: [(&[usize], usize, Activation, u64); 8] = [
 ];
 
 #[test]
-fn layers_give_the_recorded_bits_on_any_x86_64_machine_with_avx2_and_fma() {
+fn layers_give_the_recorded_bits_on_x86_64_with_avx2_and_fma_and_on_aarch64() {
     #[cfg(target_arch = "x86_64")]
     let checked = std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
-    #[cfg(not(target_arch = "x86_64"))]
+    // NEON, with its fused multiply-add, is part of every 64-bit Arm target Rust supports.
+    #[cfg(target_arch = "aarch64")]
+    let checked = true;
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     let checked = false;
     if !checked {
-        eprintln!("not checked: the recorded bits are those of x86-64 machines with AVX2 and FMA");
+        eprintln!("not checked: the recorded bits are those of x86-64 with AVX2 and FMA, and of aarch64");
         return;
     }
     let got: Vec<u64> = RECORDED.iter().map(|&(sizes, batch, hidden, _)| pass(sizes, batch, hidden)).collect();
