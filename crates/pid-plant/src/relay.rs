@@ -47,7 +47,7 @@ use crate::identify::{Fit, Model, SEARCH, fit_search, fit_summary, rank_fits, sh
 use crate::optimum::nelder_mead;
 use crate::plant::Plant;
 use crate::saturation::Saturation;
-use crate::tf::TransferFunction;
+use crate::tf::{TransferFunction, modulus};
 use crate::tuning::{Fopdt, Ipdt, Sopdt};
 
 /// A plant's ultimate point: the ultimate gain `Ku`, the ultimate period `Tu` (s) and the gain
@@ -131,10 +131,10 @@ impl UltimatePoint {
             return not("the plant is unstable (a pole in the closed right half-plane besides one integrator)");
         }
         // A frequency range that holds every corner and the dead time's scale.
-        let mut scales: Vec<f64> = tf.poles().iter().map(|&(re, im)| re.hypot(im)).filter(|&m| m > 0.0).collect();
+        let mut scales: Vec<f64> = tf.poles().iter().map(|&(re, im)| modulus(re, im)).filter(|&m| m > 0.0).collect();
         if num.len() > 1 {
             let zeros = TransferFunction::new(&[1.0], num)?.poles();
-            scales.extend(zeros.iter().map(|&(re, im)| re.hypot(im)).filter(|&m| m > 0.0));
+            scales.extend(zeros.iter().map(|&(re, im)| modulus(re, im)).filter(|&m| m > 0.0));
         }
         if tf.dead_time() > 0.0 {
             scales.push(1.0 / tf.dead_time());
@@ -186,7 +186,7 @@ impl UltimatePoint {
                 }
                 let wu = if f(a).abs() <= f(b).abs() { a } else { b };
                 let (re, im) = tf.rational_response(wu);
-                let ku = 1.0 / re.hypot(im);
+                let ku = 1.0 / modulus(re, im);
                 if best.is_none_or(|(k, _)| ku < k) {
                     best = Some((ku, wu));
                 }

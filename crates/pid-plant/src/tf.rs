@@ -51,6 +51,25 @@ impl From<TransferFunction> for TransferFunctionRepr {
     }
 }
 
+/// `|re + i·im|`, from IEEE basic operations only, so the same bits on every platform.
+///
+/// `f64::hypot` is the C library's, which rounds differently on different platforms (glibc's
+/// differs between x86-64 and aarch64); this one scales by the larger part first, so it neither
+/// overflows nor underflows where the modulus itself does not. Within 2 ulp of glibc's `hypot`
+/// (a division, `√(1 + r²)` and one product, each rounded once; tested on random arguments).
+pub(crate) fn modulus(re: f64, im: f64) -> f64 {
+    let (a, b) = (re.abs(), im.abs());
+    if a.is_infinite() || b.is_infinite() {
+        return f64::INFINITY; // even with a NaN part, as `hypot`
+    }
+    let (big, small) = if a >= b { (a, b) } else { (b, a) };
+    if big == 0.0 || big.is_nan() || small.is_nan() {
+        return big + small; // 0, or NaN
+    }
+    let r = small / big;
+    big * (1.0 + r * r).sqrt()
+}
+
 fn check_coefficients(which: &'static str, c: &[f64]) -> Result<()> {
     if c.is_empty() {
         return Err(PlantError::EmptyCoefficients { which });
@@ -243,5 +262,43 @@ impl StateSpace {
     /// Number of states.
     pub fn order(&self) -> usize {
         self.a.nrows()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::modulus;
+
+    /// The number of doubles between two non-negative values.
+    fn ulps(a: f64, b: f64) -> u64 {
+        a.to_bits().abs_diff(b.to_bits())
+    }
+
+    #[test]
+    fn modulus_is_hypot_within_two_ulp_without_overflow_or_underflow() {
+        assert_eq!(modulus(3.0, -4.0), 5.0);
+        assert_eq!(modulus(-0.0, 0.0), 0.0);
+        assert_eq!(modulus(0.0, -2.5), 2.5);
+        assert_eq!(modulus(f64::NEG_INFINITY, f64::NAN), f64::INFINITY);
+        assert!(modulus(1.0, f64::NAN).is_nan());
+        // Where the squares would overflow or underflow, the scaled form does not.
+        assert_eq!(ulps(modulus(3e300, 4e300), 5e300), 0);
+        assert!(ulps(modulus(3e-310, 4e-310), 5e-310) <= 1);
+        let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut worst = 0;
+        for _ in 0..100_000 {
+            // Random signs, mantissas and exponents over 2^-60 ... 2^60.
+            let draw =
+                |bits: u64| f64::from_bits((bits & 0x800f_ffff_ffff_ffff) | ((1023 - 60 + (bits >> 52) % 121) << 52));
+            let (re, im) = (draw(next()), draw(next()));
+            worst = worst.max(ulps(modulus(re, im), re.hypot(im)));
+        }
+        assert!(worst <= 2, "{worst} ulp");
     }
 }

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{PlantError, Result};
 use crate::gains::Gains;
-use crate::tf::TransferFunction;
+use crate::tf::{TransferFunction, modulus};
 
 /// First order plus dead time `K e^{−θs}/(τs + 1)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -128,7 +128,7 @@ fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
     for r in roots {
         let near = |c: (f64, f64)| {
             let (dr, di) = (r.0 - c.0, r.1 - c.1);
-            (dr * dr + di * di).sqrt() <= CLUSTER * r.0.hypot(r.1).max(c.0.hypot(c.1))
+            (dr * dr + di * di).sqrt() <= CLUSTER * modulus(r.0, r.1).max(modulus(c.0, c.1))
         };
         match clusters.iter_mut().find(|(_, first)| near(*first)) {
             Some((members, _)) => members.push(r),
@@ -140,7 +140,7 @@ fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
         .map(|(m, _)| {
             let n = m.len() as f64;
             let mean = (m.iter().map(|r| r.0).sum::<f64>() / n, m.iter().map(|r| r.1).sum::<f64>() / n);
-            let real = mean.1.abs() <= 1e-6 * mean.0.hypot(mean.1);
+            let real = mean.1.abs() <= 1e-6 * modulus(mean.0, mean.1);
             ((mean.0, if real { 0.0 } else { mean.1 }), m.len())
         })
         .collect())
@@ -163,7 +163,7 @@ impl Reduction {
         let mut taus = Vec::new();
         let mut complex = None;
         for ((re, im), m) in clustered_roots(den)? {
-            if re >= -1e-12 * re.hypot(im) {
+            if re >= -1e-12 * modulus(re, im) {
                 return not("the plant is unstable (a pole in the closed right half-plane)");
             }
             if im == 0.0 {
@@ -172,7 +172,7 @@ impl Reduction {
                 if complex.is_some() || m > 1 {
                     return not("the plant has more than one pair of complex poles; no rule here covers it");
                 }
-                let w0 = re.hypot(im);
+                let w0 = modulus(re, im);
                 complex = Some((1.0 / w0, -re / w0));
             }
         }
