@@ -82,8 +82,9 @@ impl pulp::WithSimd for Apply<'_> {
         match kind {
             Activation::Identity => a.iter_mut().zip(z).for_each(|(a, &z)| *a = z),
             Activation::Relu => a.iter_mut().zip(z).for_each(|(a, &z)| *a = if z > 0.0 { z } else { 0.0 }),
-            // In blocks of 16, whose polynomial chains interleave.
-            Activation::Tanh => crate::fastmath::tanh_slice(z, a),
+            // In blocks of 16, whose polynomial chains interleave (already inside the dispatch,
+            // so not through `tanh_slice`'s own).
+            Activation::Tanh => crate::fastmath::tanh_blocks(z, a),
             Activation::Sigmoid => a.iter_mut().zip(z).for_each(|(a, &z)| *a = 1.0 / (1.0 + (-z).exp())),
         }
     }

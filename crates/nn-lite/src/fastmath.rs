@@ -92,8 +92,9 @@ impl pulp::WithSimd for TanhSlice<'_> {
     }
 }
 
+/// [`tanh_slice`]'s loop without its dispatch, for callers already inside one (the activations).
 #[inline(always)]
-fn tanh_blocks(z: &[f64], a: &mut [f64]) {
+pub(crate) fn tanh_blocks(z: &[f64], a: &mut [f64]) {
     let (mut zs, mut as_) = (z.chunks_exact(BLOCK), a.chunks_exact_mut(BLOCK));
     for (zb, ab) in (&mut zs).zip(&mut as_) {
         let x: [f64; BLOCK] = core::array::from_fn(|l| zb[l]);

@@ -128,7 +128,7 @@ fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
     for r in roots {
         let near = |c: (f64, f64)| {
             let (dr, di) = (r.0 - c.0, r.1 - c.1);
-            (dr * dr + di * di).sqrt() <= CLUSTER * modulus(r.0, r.1).max(modulus(c.0, c.1))
+            modulus(dr, di) <= CLUSTER * modulus(r.0, r.1).max(modulus(c.0, c.1))
         };
         match clusters.iter_mut().find(|(_, first)| near(*first)) {
             Some((members, _)) => members.push(r),
