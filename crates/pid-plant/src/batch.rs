@@ -58,11 +58,14 @@ impl<P: Plant> ClosedLoop<P> {
         let mut ring = Vec::new();
         let mut traj = None;
         for (g, o) in gains.chunks(LANES).zip(out.chunks_mut(LANES)) {
-            if self.simd_lanes(g, bound, &mut ring, o)? {
-                continue;
-            }
-            let traj = traj.get_or_insert_with(|| crate::closed_loop::Trajectory::with_capacity(self.horizon()));
+            let lanes = self.simd_lanes(g, bound, &mut ring, o)?;
             for (g, o) in g.iter().zip(o.iter_mut()) {
+                // One by one: every run when the plant has no lanes, else the rare one the lanes
+                // left undecided (NaN).
+                if lanes && !o.is_nan() {
+                    continue;
+                }
+                let traj = traj.get_or_insert_with(|| crate::closed_loop::Trajectory::with_capacity(self.horizon()));
                 *o = match self.simulate_bounded(*g, traj, bound) {
                     Ok(Some(ise)) => ise,
                     Ok(None) | Err(PlantError::Diverged { .. }) => f64::INFINITY,
@@ -76,6 +79,11 @@ impl<P: Plant> ClosedLoop<P> {
     /// Up to [`LANES`] runs in SIMD lanes into `out` (as [`ClosedLoop::ise_batch`]), with `ring`
     /// as the lanes' delay line (sized here, kept by the caller to not allocate again); `false`,
     /// with nothing done, when the plant has no fixed-order linear kernel.
+    ///
+    /// A lane's result is NaN when the lanes cannot decide it: its ISE passed
+    /// [`undecided_above`] (but not `bound`), so its output may have left the divergence bound.
+    /// The caller runs that gain triple one by one. Otherwise it is the scalar run's result, bit
+    /// for bit: its ISE, or `+∞` where that run diverges or passes `bound`.
     pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
         self.simd_lanes_at(gains, bound, ring, out, None)
     }
@@ -93,24 +101,39 @@ impl<P: Plant> ClosedLoop<P> {
         let Some(plant) = self.plant().linear().filter(|p| p.order() <= 4 && !p.direct_feedthrough()) else {
             return Ok(false);
         };
-        if gains.is_empty() {
+        let Some(undecided) = undecided_above(self.setpoint().max_abs()) else {
+            return Ok(false);
+        };
+        let Some(&first) = gains.first() else {
             return Ok(true);
-        }
+        };
+        // The options, Δt and limits are the same for every lane: `Pid::new` checks them once.
+        Pid::new(first, self.options(), self.dt(), Some(self.actuator()))?;
         ring.resize(plant.delay_samples() * LANES, 0.0);
         let wide = width.map_or_else(|| arch().dispatch(Wide), |w| w == LANES);
         if wide {
-            let lanes = Lanes::<LANES>::new(self, gains)?;
-            let result = arch().dispatch(Kernel { lp: self, plant, lanes: &lanes, bound, ring });
-            out.copy_from_slice(&result[..out.len()]);
+            batches::<LANES, P>(self, plant, gains, bound, undecided, ring, out);
         } else {
-            for (g, o) in gains.chunks(LANES / 2).zip(out.chunks_mut(LANES / 2)) {
-                let lanes = Lanes::<{ LANES / 2 }>::new(self, g)?;
-                let result = arch().dispatch(Kernel { lp: self, plant, lanes: &lanes, bound, ring });
-                o.copy_from_slice(&result[..o.len()]);
-            }
+            batches::<{ LANES / 2 }, P>(self, plant, gains, bound, undecided, ring, out);
         }
         Ok(true)
     }
+}
+
+/// The ISE above which a lane's run may have diverged, for setpoints within `±r_max`; `None`
+/// when the setpoint itself comes near the divergence bound `B` (the lanes do not run then).
+///
+/// The lanes do not watch the output for divergence: that took a running `max |y|` a lane-sample
+/// and two registers a variable. They use the ISE instead. A run whose output leaves `±B` at
+/// some sample has `|e| = |r − y| > B − r_max` there, so its ISE from then on is at least
+/// `(B − r_max)²` (up to three roundings: the ISE is a sum of non-negative terms, and rounding
+/// is monotone). A lane whose final ISE is at most half that never diverged, and its ISE is the
+/// scalar run's. A lane above it is left to the scalar run: on a stable plant behind an
+/// actuator's limits the output stays far below `B`, so that never happens; a diverging lane
+/// on an unstable plant costs one scalar run, which stops at the divergence.
+fn undecided_above(r_max: f64) -> Option<f64> {
+    let margin = DIVERGENCE_BOUND - r_max;
+    (margin >= 0.5 * DIVERGENCE_BOUND).then_some(0.5 * margin * margin)
 }
 
 fn arch() -> &'static pulp::Arch {
@@ -136,22 +159,50 @@ struct Kernel<'a, P, const L: usize> {
     lp: &'a ClosedLoop<P>,
     plant: &'a DiscretePlant,
     lanes: &'a Lanes<L>,
-    bound: f64,
-    ring: &'a mut [f64],
+    /// A lane stops counting once its ISE passes this.
+    limit: f64,
+    ring: &'a mut [[f64; L]],
 }
 
 impl<P: Plant, const L: usize> pulp::WithSimd for Kernel<'_, P, L> {
     type Output = [f64; L];
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; L] {
-        let Kernel { lp, plant, lanes, bound, ring } = self;
-        let ring = &mut ring.as_chunks_mut::<L>().0[..plant.delay_samples()];
+        let Kernel { lp, plant, lanes, limit, ring } = self;
         match plant.order() {
-            0 => run::<0, L, P>(lp, plant, lanes, bound, ring),
-            1 => run::<1, L, P>(lp, plant, lanes, bound, ring),
-            2 => run::<2, L, P>(lp, plant, lanes, bound, ring),
-            3 => run::<3, L, P>(lp, plant, lanes, bound, ring),
-            _ => run::<4, L, P>(lp, plant, lanes, bound, ring),
+            0 => run::<0, L, P>(lp, plant, lanes, limit, ring),
+            1 => run::<1, L, P>(lp, plant, lanes, limit, ring),
+            2 => run::<2, L, P>(lp, plant, lanes, limit, ring),
+            3 => run::<3, L, P>(lp, plant, lanes, limit, ring),
+            _ => run::<4, L, P>(lp, plant, lanes, limit, ring),
+        }
+    }
+}
+
+/// `gains` in batches of `L` lanes into `out`, as [`ClosedLoop::simd_lanes`] describes.
+fn batches<const L: usize, P: Plant>(
+    lp: &ClosedLoop<P>,
+    plant: &DiscretePlant,
+    gains: &[Gains],
+    bound: f64,
+    undecided: f64,
+    ring: &mut [f64],
+    out: &mut [f64],
+) {
+    let ring = &mut ring.as_chunks_mut::<L>().0[..plant.delay_samples()];
+    // The lanes' own bound: past `undecided` (if lower), a lane stops counting too.
+    let limit = bound.min(undecided);
+    for (g, o) in gains.chunks(L).zip(out.chunks_mut(L)) {
+        let lanes = Lanes::<L>::new(lp, g);
+        let ise = arch().dispatch(Kernel { lp, plant, lanes: &lanes, limit, ring: &mut *ring });
+        for (o, ise) in o.iter_mut().zip(ise) {
+            *o = if ise <= limit {
+                ise
+            } else if ise <= bound {
+                f64::NAN
+            } else {
+                f64::INFINITY
+            };
         }
     }
 }
@@ -165,30 +216,31 @@ struct Lanes<const L: usize> {
     filter_a: f64,
     /// No derivative filter, and no lane's `Kd/Δt · Δe` can overflow while its output stays
     /// within [`DIVERGENCE_BOUND`]: then the scalar loop's `0 · D_{n−1}` is always a zero, and
-    /// the derivative term is `Kd/Δt · Δe` alone.
+    /// the derivative term is `Kd/Δt · Δe` alone, up to the sample where the scalar run
+    /// diverges (by which the lane's ISE has passed [`undecided_above`], so that its later
+    /// samples do not count).
     plain_derivative: bool,
 }
 
 impl<const L: usize> Lanes<L> {
-    /// Up to `L` gain triples; a short batch repeats its last triple in the spare lanes.
-    fn new<P: Plant>(lp: &ClosedLoop<P>, gains: &[Gains]) -> Result<Self> {
-        // The options, Δt and limits are the same for every lane: `Pid::new` checks them once.
-        Pid::new(gains[0], lp.options(), lp.dt(), Some(lp.actuator()))?;
-        let (mut kp, mut ki, mut kd_gain, mut filter_a) = ([0.0; L], [0.0; L], [0.0; L], 0.0);
-        for l in 0..L {
-            let g = gains[l.min(gains.len() - 1)];
-            [kp[l], ki[l], kd_gain[l], filter_a] = Pid::coefficients_of(g, &lp.options(), lp.dt());
-        }
-        // While a lane is alive |y| ≤ B at every sample, so |Δe| ≤ 2 (B + max |r|) and
+    /// Up to `L` (at least one) gain triples, on a loop whose options `Pid::new` has accepted;
+    /// a short batch repeats its last triple in the spare lanes.
+    #[inline(always)]
+    fn new<P: Plant>(lp: &ClosedLoop<P>, gains: &[Gains]) -> Self {
+        let last = gains.len() - 1;
+        let gains: [Gains; L] = core::array::from_fn(|l| gains[l.min(last)]);
+        let ([kp, ki, kd_gain], filter_a) = Pid::coefficients_of(&gains, &lp.options(), lp.dt());
+        // Up to the divergence |y| ≤ B at every sample, so |Δe| ≤ 2 (B + max |r|) and
         // |Δy| ≤ 2B.
         let delta_max = 2.0 * (DIVERGENCE_BOUND + lp.setpoint().max_abs());
         let plain_derivative = filter_a == 0.0 && kd_gain.iter().all(|k| (k.abs() * delta_max).is_finite());
-        Ok(Self { kp, ki, kd_gain, filter_a, plain_derivative })
+        Self { kp, ki, kd_gain, filter_a, plain_derivative }
     }
 }
 
 /// One batch of the loop on a plant of order `N` in `L` lanes, with the PID's options fixed for
-/// the run (one straight-line loop per combination).
+/// the run (one straight-line loop per combination): each lane's ISE, which is only final where
+/// it is at most `bound` (a lane past it stops counting; a NaN is past every bound).
 #[inline(always)]
 fn run<const N: usize, const L: usize, P: Plant>(
     lp: &ClosedLoop<P>,
@@ -246,11 +298,6 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
         tracking,
     };
     let mut ise = [0.0; L];
-    // A lane is out once its output has left the bound (or is NaN) or its ISE has passed
-    // `bound`: both stay so (the peak and the ISE only grow, a NaN stays), so they are checked
-    // every few samples, not every one, and at the end.
-    let mut peak = [0.0; L];
-    let mut out = [false; L];
     ring.fill([0.0; L]);
     let mut head = 0;
     let mut setpoint = lp.setpoint().cursor();
@@ -291,25 +338,16 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
                 *v += out_dist;
             }
         }
-        // The largest |y| so far (one `max` a lane). A NaN output is not kept here but needs no
-        // test of its own: it makes this sample's error, hence the ISE, NaN for good, and a NaN
-        // ISE fails `ise ≤ bound`.
-        for l in 0..L {
-            let m = y[l].abs();
-            peak[l] = if m > peak[l] { m } else { peak[l] };
-        }
+        // No divergence test: see `undecided_above`. A NaN output makes the ISE NaN for good.
         let r = setpoint.at(k);
         // The PID of `Pid::update` and the ISE, as in the scalar run.
         let mut u = [0.0; L];
         let first = k == 0;
         pid.step::<MEAS, AW>(lanes, r, &y, first, &mut u, &mut ise);
-        if k % 8 == 7 {
-            for l in 0..L {
-                out[l] |= gone(peak[l], ise[l], bound);
-            }
-            if out.iter().all(|&o| o) {
-                return [f64::INFINITY; L];
-            }
+        // A lane is out once its ISE has passed `bound` (or is NaN), and stays so (the ISE only
+        // grows, a NaN stays): the batch ends when every lane is, checked every few samples.
+        if k % 8 == 7 && !ise.iter().any(|&v| v <= bound) {
+            return ise;
         }
         // u_n (plus a load) into the delay line; x_{n+1} = A x_n + B u_{n−d}.
         let mut w = u;
@@ -336,15 +374,7 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
             }
         }
     }
-    core::array::from_fn(|l| if out[l] | gone(peak[l], ise[l], bound) { f64::INFINITY } else { ise[l] })
-}
-
-/// Whether a lane with output peak `peak` and ISE `ise` so far has diverged (`|y| > B` at some
-/// sample, or a NaN) or passed `bound`: the scalar run has stopped by then.
-#[inline(always)]
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
-fn gone(peak: f64, ise: f64, bound: f64) -> bool {
-    (peak > DIVERGENCE_BOUND) | !(ise <= bound)
+    ise
 }
 
 /// The PID's state in every lane.
@@ -470,13 +500,24 @@ mod tests {
         lp.simulate_bounded(g, &mut traj, bound).ok().flatten().unwrap_or(f64::INFINITY)
     }
 
-    /// `ise_batch` with the lanes per batch forced to `width`, so both widths run on any machine.
-    fn batch_at(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> Vec<f64> {
-        let (mut ring, mut out) = (Vec::new(), vec![0.0; gains.len()]);
+    /// `ise_batch` with the lanes per batch forced to `width`, so both widths run on any machine;
+    /// and how many lanes were left undecided (run one by one).
+    fn batch_at_counted(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> (Vec<f64>, usize) {
+        let (mut ring, mut out, mut undecided) = (Vec::new(), vec![0.0; gains.len()], 0);
         for (g, o) in gains.chunks(LANES).zip(out.chunks_mut(LANES)) {
             assert!(lp.simd_lanes_at(g, bound, &mut ring, o, Some(width)).unwrap());
+            for (g, o) in g.iter().zip(o.iter_mut()) {
+                if o.is_nan() {
+                    undecided += 1;
+                    *o = scalar(&mut lp.clone(), *g, bound);
+                }
+            }
         }
-        out
+        (out, undecided)
+    }
+
+    fn batch_at(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> Vec<f64> {
+        batch_at_counted(lp, gains, bound, width).0
     }
 
     /// Gains from gentle to unstable (and one absurd `Kd`), a count that is not a multiple of the
@@ -578,6 +619,62 @@ mod tests {
             assert_eq!((want, want, want), (out[i].to_bits(), eight[i].to_bits(), sixteen[i].to_bits()), "{g:?}");
         }
         assert!(out.iter().filter(|v| v.is_infinite()).count() > 5, "{out:?}");
+    }
+
+    #[test]
+    fn a_stable_plant_behind_limits_leaves_no_lane_undecided() {
+        // The paper's loop: the actuator's limits hold the output far below the divergence
+        // bound, so every lane is decided in the lanes, even the unstable gains.
+        let lp = crate::paper::closed_loop().unwrap();
+        let gains: Vec<Gains> =
+            (0..64).map(|k| Gains::new(0.25 * k as f64, 2.0 + k as f64 * 0.2, 4.0).unwrap()).collect();
+        for width in [8, 16] {
+            let (out, undecided) = batch_at_counted(&lp, &gains, f64::INFINITY, width);
+            assert_eq!(undecided, 0);
+            for (g, o) in gains.iter().zip(&out) {
+                assert_eq!(scalar(&mut lp.clone(), *g, f64::INFINITY).to_bits(), o.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn a_large_ise_without_divergence_is_run_one_by_one_and_kept() {
+        // A setpoint of 2·10¹¹ on a loop that can follow it: the first samples' errors alone
+        // pass the lanes' threshold (3.2·10²³), though the output never nears 10¹². The lanes
+        // leave those runs to the scalar loop, which finishes them with a finite ISE; a bound
+        // below the threshold prunes them in the lanes instead.
+        let plant = DiscretePlant::new(
+            &TransferFunction::fopdt(1.0, 2.0, 1.0).unwrap(),
+            0.5,
+            Discretisation::Zoh,
+            DelayRounding::Exact,
+        )
+        .unwrap();
+        let mut lp = ClosedLoop::new(
+            plant,
+            Saturation::new(-1e12, 1e12).unwrap(),
+            PidOptions::default(),
+            Profile::constant(2e11).unwrap(),
+            100,
+        )
+        .unwrap();
+        let gains: Vec<Gains> = (1..=20).map(|k| Gains::new(0.01 * k as f64, 3.0, 0.0).unwrap()).collect();
+        for bound in [f64::INFINITY, 1e23] {
+            let (out, undecided) = batch_at_counted(&lp, &gains, bound, 16);
+            assert_eq!(undecided, if bound.is_finite() { 0 } else { gains.len() });
+            let mut via = vec![0.0; gains.len()];
+            lp.ise_batch(&gains, bound, &mut via).unwrap();
+            for (i, g) in gains.iter().enumerate() {
+                let want = scalar(&mut lp, *g, bound);
+                assert_eq!(want.is_finite(), bound.is_infinite(), "{g:?}");
+                assert_eq!((want.to_bits(), want.to_bits()), (out[i].to_bits(), via[i].to_bits()), "{g:?}");
+            }
+        }
+        // A setpoint near the divergence bound: no lanes at all, the same results one by one.
+        let near =
+            ClosedLoop::new(lp.plant().clone(), lp.actuator(), lp.options(), Profile::constant(6e11).unwrap(), 100)
+                .unwrap();
+        assert!(!near.simd_lanes(&gains, f64::INFINITY, &mut Vec::new(), &mut [0.0; 20][..]).unwrap());
     }
 
     #[test]

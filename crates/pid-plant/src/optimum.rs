@@ -336,8 +336,9 @@ fn scan<P: Plant + Clone + Send + Sync>(
                     let limit = best.0.min(bound);
                     let simd = lp.simd_lanes(&gains[..batch.len()], limit, ring, &mut out[..batch.len()]);
                     for (l, &(g, idx)) in batch.iter().enumerate() {
+                        // One by one where the plant has no lanes or the lanes left it undecided.
                         let ise = match simd {
-                            Ok(true) => out[l],
+                            Ok(true) if !out[l].is_nan() => out[l],
                             _ => lp.simulate_bounded(g, traj, limit).ok().flatten().unwrap_or(f64::INFINITY),
                         };
                         if ise < best.0 {

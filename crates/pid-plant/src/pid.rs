@@ -160,7 +160,7 @@ impl Pid {
                 expected: "actuator limits for conditional integration or back-calculation",
             });
         }
-        let [kp, ki, kd_gain, filter_a] = Self::coefficients_of(gains, &options, dt);
+        let ([[kp], [ki], [kd_gain]], filter_a) = Self::coefficients_of(&[gains], &options, dt);
         Ok(Self {
             kp,
             ki,
@@ -176,17 +176,26 @@ impl Pid {
         })
     }
 
-    /// `[Kp, Ki (per sample), Kd/Δt after the filter, the filter's pole]` of a controller whose
-    /// `options` and `dt` [`Pid::new`] has accepted: its very numbers, and what the batched loop
-    /// runs in each lane (which validates the options once per batch, not once per lane).
-    pub(crate) fn coefficients_of(gains: Gains, options: &PidOptions, dt: f64) -> [f64; 4] {
-        let (kp, ki, kd) = (gains.kp(), gains.ki(), gains.kd());
-        let ki = match options.integral {
-            IntegralSum::PlainSum => ki,
-            IntegralSum::Rectangle => ki * dt,
-        };
+    /// `[Kp, Ki (per sample), Kd/Δt after the filter], the filter's pole` of `L` controllers whose
+    /// `options` and `dt` [`Pid::new`] has accepted: a scalar controller's very numbers (it is
+    /// `L = 1`), and what the batched loop runs in its lanes, computed lane-wise (vectorised).
+    #[inline(always)]
+    pub(crate) fn coefficients_of<const L: usize>(
+        gains: &[Gains; L],
+        options: &PidOptions,
+        dt: f64,
+    ) -> ([[f64; L]; 3], f64) {
+        let kp: [f64; L] = core::array::from_fn(|l| gains[l].kp());
+        let mut ki: [f64; L] = core::array::from_fn(|l| gains[l].ki());
+        let kd: [f64; L] = core::array::from_fn(|l| gains[l].kd());
+        if options.integral == IntegralSum::Rectangle {
+            for k in &mut ki {
+                *k *= dt;
+            }
+        }
         let filter_a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
-        [kp, ki, (1.0 - filter_a) * kd / dt, filter_a]
+        let kd_gain = core::array::from_fn(|l| (1.0 - filter_a) * kd[l] / dt);
+        ([kp, ki, kd_gain], filter_a)
     }
 
     /// Back to rest: zero integral, zero derivative state, `e_{−1} = 0`.
