@@ -2,14 +2,15 @@
 //! lanes, one candidate per lane.
 //!
 //! Independent runs of one loop differ only in their gains, so a batch of runs is the same
-//! recurrence on arrays of values, one per run: every operation of the scalar loop, in the same
-//! order, lane by lane. The arrays compile to the vector unit pulp's safe runtime dispatch
-//! selects — [`LANES`] lanes as two AVX-512 registers, or two batches of eight as two AVX2
-//! registers each — and because each lane performs exactly the scalar loop's IEEE operations
+//! recurrence on vectors of values, one per run: every operation of the scalar loop, in the same
+//! order, lane by lane. The kernel is written on pulp's vector registers, two a variable, for the
+//! unit pulp's safe runtime dispatch selects: sixteen lanes with AVX-512, eight with AVX2, two
+//! with pulp's scalar unit. Because each lane performs exactly the scalar loop's IEEE operations
 //! (no fused multiply-adds), every ISE is **bit-identical** to
-//! [`crate::ClosedLoop::simulate_bounded`]'s at any width. A lane that diverges or whose partial
-//! ISE passes the bound stops counting, as the scalar run stops; the batch ends when every lane
-//! has.
+//! [`crate::ClosedLoop::simulate_bounded`]'s on every unit. A lane whose partial ISE passes the
+//! bound stops counting, as the scalar run stops; the batch ends when every lane has. The lanes
+//! watch divergence through the ISE (see `undecided_above` in the source): the rare run they
+//! cannot decide is run one by one.
 
 use crate::closed_loop::{ClosedLoop, DIVERGENCE_BOUND, DisturbanceInput};
 use crate::discrete::DiscretePlant;
@@ -18,9 +19,9 @@ use crate::gains::Gains;
 use crate::pid::{AntiWindup, DerivativeOn, Pid};
 use crate::plant::Plant;
 
-/// Runs per batch: sixteen, as two AVX-512 registers of f64 on a machine with AVX-512, or as two
-/// batches of eight (two AVX2 registers each) without it; eight lanes is the fastest width
-/// measured with AVX2, sixteen with AVX-512 (see `docs/PERFORMANCE.md`).
+/// The most runs a batch holds: sixteen, two AVX-512 registers of f64. With AVX2 a batch is
+/// eight (two registers of four), with pulp's scalar unit two; two registers a variable is the
+/// fastest measured with either (see `docs/PERFORMANCE.md`).
 pub const LANES: usize = 16;
 
 impl<P: Plant> ClosedLoop<P> {
@@ -28,9 +29,11 @@ impl<P: Plant> ClosedLoop<P> {
     /// `simulate_bounded(g, traj, bound)`'s ISE, or `+∞` where that run diverges or its partial
     /// ISE passes `bound` (`f64::INFINITY`: no bound).
     ///
-    /// For a [`DiscretePlant`] of order up to 4 (see [`Plant::linear`]) the runs go [`LANES`] at
-    /// a time in SIMD lanes, several times faster than one by one; any other plant runs them one
-    /// by one. The results are the same bits either way.
+    /// For a [`DiscretePlant`] of order up to 4 (see [`Plant::linear`]) the runs go up to
+    /// [`LANES`] at a time in SIMD lanes, several times faster than one by one; any other plant
+    /// runs them one by one, and so do the rare runs whose ISE passes `(10¹² − max |r|)²/2`
+    /// (one whose output may have left the divergence bound). The results are the same bits
+    /// either way.
     ///
     /// ```
     /// use pid_plant::{paper, Gains, Trajectory};
@@ -85,18 +88,18 @@ impl<P: Plant> ClosedLoop<P> {
     /// The caller runs that gain triple one by one. Otherwise it is the scalar run's result, bit
     /// for bit: its ISE, or `+∞` where that run diverges or passes `bound`.
     pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
-        self.simd_lanes_at(gains, bound, ring, out, None)
+        self.simd_lanes_at(gains, bound, ring, out, Unit::Machine)
     }
 
-    /// [`ClosedLoop::simd_lanes`] with the lanes per batch forced to `width` (8 or 16; `None`:
-    /// the machine's), so the tests run both on any machine.
+    /// [`ClosedLoop::simd_lanes`] on a vector unit of choice, so the tests run every unit the
+    /// machine has (`false` also where the machine lacks it).
     fn simd_lanes_at(
         &self,
         gains: &[Gains],
         bound: f64,
         ring: &mut Vec<f64>,
         out: &mut [f64],
-        width: Option<usize>,
+        unit: Unit,
     ) -> Result<bool> {
         let Some(plant) = self.plant().linear().filter(|p| p.order() <= 4 && !p.direct_feedthrough()) else {
             return Ok(false);
@@ -110,13 +113,7 @@ impl<P: Plant> ClosedLoop<P> {
         // The options, Δt and limits are the same for every lane: `Pid::new` checks them once.
         Pid::new(first, self.options(), self.dt(), Some(self.actuator()))?;
         ring.resize(plant.delay_samples() * LANES, 0.0);
-        let wide = width.map_or_else(|| arch().dispatch(Wide), |w| w == LANES);
-        if wide {
-            batches::<LANES, P>(self, plant, gains, bound, undecided, ring, out);
-        } else {
-            batches::<{ LANES / 2 }, P>(self, plant, gains, bound, undecided, ring, out);
-        }
-        Ok(true)
+        Ok(unit.run(Kernel { lp: self, plant, gains, bound, undecided, ring, out }).is_some())
     }
 }
 
@@ -141,78 +138,168 @@ fn arch() -> &'static pulp::Arch {
     ARCH.get_or_init(pulp::Arch::new)
 }
 
-/// Whether the vector unit pulp selected holds eight f64 (AVX-512), so that a batch runs as
-/// sixteen lanes at once rather than as two batches of eight.
-struct Wide;
+/// Which vector unit runs the lanes: the machine's (pulp's choice), or one forced, so the tests
+/// run every unit the machine has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unit {
+    Machine,
+    #[cfg(test)]
+    Scalar,
+    #[cfg(all(test, target_arch = "x86_64"))]
+    V3,
+    #[cfg(all(test, target_arch = "x86_64"))]
+    V4,
+}
 
-impl pulp::WithSimd for Wide {
-    type Output = bool;
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
-        core::mem::size_of::<S::f64s>() >= 64
+impl Unit {
+    /// `op` on this unit; `None` if the machine lacks it.
+    fn run<Op: pulp::WithSimd>(self, op: Op) -> Option<Op::Output> {
+        match self {
+            Unit::Machine => Some(arch().dispatch(op)),
+            #[cfg(test)]
+            Unit::Scalar => Some(pulp::Simd::vectorize(pulp::Scalar::new(), op)),
+            #[cfg(all(test, target_arch = "x86_64"))]
+            Unit::V3 => pulp::x86::V3::try_new().map(|s| pulp::Simd::vectorize(s, op)),
+            #[cfg(all(test, target_arch = "x86_64"))]
+            Unit::V4 => pulp::x86::V4::try_new().map(|s| pulp::Simd::vectorize(s, op)),
+        }
     }
 }
 
-/// One batch of `L` lanes as a pulp operation: `with_simd` is inlined into the function pulp
-/// compiles for the machine's vector unit, and so is everything it calls (`#[inline(always)]`).
-struct Kernel<'a, P, const L: usize> {
+/// Registers per variable: two, so that two independent chains interleave (one register a
+/// variable leaves the unit waiting on each operation's latency; more spill).
+const REGS: usize = 2;
+
+/// A call's batches as one pulp operation: `with_simd` is inlined into the function pulp
+/// compiles for the vector unit, and so is everything it calls (`#[inline(always)]`).
+struct Kernel<'a, P> {
     lp: &'a ClosedLoop<P>,
     plant: &'a DiscretePlant,
-    lanes: &'a Lanes<L>,
-    /// A lane stops counting once its ISE passes this.
-    limit: f64,
-    ring: &'a mut [[f64; L]],
+    gains: &'a [Gains],
+    bound: f64,
+    /// See [`undecided_above`].
+    undecided: f64,
+    ring: &'a mut [f64],
+    out: &'a mut [f64],
 }
 
-impl<P: Plant, const L: usize> pulp::WithSimd for Kernel<'_, P, L> {
-    type Output = [f64; L];
+impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
+    type Output = ();
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [f64; L] {
-        let Kernel { lp, plant, lanes, limit, ring } = self;
-        match plant.order() {
-            0 => run::<0, L, P>(lp, plant, lanes, limit, ring),
-            1 => run::<1, L, P>(lp, plant, lanes, limit, ring),
-            2 => run::<2, L, P>(lp, plant, lanes, limit, ring),
-            3 => run::<3, L, P>(lp, plant, lanes, limit, ring),
-            _ => run::<4, L, P>(lp, plant, lanes, limit, ring),
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let Kernel { lp, plant, gains, bound, undecided, ring, out } = self;
+        // Lanes a batch: `REGS` registers of f64 (16 with AVX-512, 8 with AVX2, 2 without).
+        let lanes = REGS * (core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>());
+        debug_assert!(lanes <= LANES);
+        // The lanes' own bound: past `undecided` (if lower), a lane stops counting too.
+        let limit = bound.min(undecided);
+        let ring = &mut ring[..plant.delay_samples() * lanes];
+        for (g, o) in gains.chunks(lanes).zip(out.chunks_mut(lanes)) {
+            let coefficients = Lanes::new(lp, g);
+            let ise = match plant.order() {
+                0 => run::<S, 0, P>(simd, lp, plant, &coefficients, limit, ring),
+                1 => run::<S, 1, P>(simd, lp, plant, &coefficients, limit, ring),
+                2 => run::<S, 2, P>(simd, lp, plant, &coefficients, limit, ring),
+                3 => run::<S, 3, P>(simd, lp, plant, &coefficients, limit, ring),
+                _ => run::<S, 4, P>(simd, lp, plant, &coefficients, limit, ring),
+            };
+            let mut ise_lanes = [0.0; LANES];
+            for (slot, v) in S::as_mut_simd_f64s(&mut ise_lanes).0.iter_mut().zip(ise.0) {
+                *slot = v;
+            }
+            for (o, &ise) in o.iter_mut().zip(&ise_lanes) {
+                *o = if ise <= limit {
+                    ise
+                } else if ise <= bound {
+                    f64::NAN
+                } else {
+                    f64::INFINITY
+                };
+            }
         }
     }
 }
 
-/// `gains` in batches of `L` lanes into `out`, as [`ClosedLoop::simd_lanes`] describes.
-fn batches<const L: usize, P: Plant>(
-    lp: &ClosedLoop<P>,
-    plant: &DiscretePlant,
-    gains: &[Gains],
-    bound: f64,
-    undecided: f64,
-    ring: &mut [f64],
-    out: &mut [f64],
-) {
-    let ring = &mut ring.as_chunks_mut::<L>().0[..plant.delay_samples()];
-    // The lanes' own bound: past `undecided` (if lower), a lane stops counting too.
-    let limit = bound.min(undecided);
-    for (g, o) in gains.chunks(L).zip(out.chunks_mut(L)) {
-        let lanes = Lanes::<L>::new(lp, g);
-        let ise = arch().dispatch(Kernel { lp, plant, lanes: &lanes, limit, ring: &mut *ring });
-        for (o, ise) in o.iter_mut().zip(ise) {
-            *o = if ise <= limit {
-                ise
-            } else if ise <= bound {
-                f64::NAN
-            } else {
-                f64::INFINITY
-            };
-        }
+/// One value per lane: [`REGS`] registers of the vector unit `S`. Every operation is the IEEE
+/// operation of the scalar loop, lane by lane (no fused multiply-adds).
+struct V<S: pulp::Simd>([S::f64s; REGS]);
+
+impl<S: pulp::Simd> Clone for V<S> {
+    #[inline(always)]
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<S: pulp::Simd> Copy for V<S> {}
+
+impl<S: pulp::Simd> V<S> {
+    #[inline(always)]
+    fn splat(s: S, v: f64) -> Self {
+        Self([s.splat_f64s(v); REGS])
+    }
+    /// The lanes' values from the first lanes of `a`.
+    #[inline(always)]
+    fn load(a: &[f64; LANES]) -> Self {
+        let regs = S::as_simd_f64s(a).0;
+        Self(core::array::from_fn(|i| regs[i]))
+    }
+    #[inline(always)]
+    fn map2(self, o: Self, f: impl Fn(S::f64s, S::f64s) -> S::f64s) -> Self {
+        Self(core::array::from_fn(|i| f(self.0[i], o.0[i])))
+    }
+    #[inline(always)]
+    fn add(self, s: S, o: Self) -> Self {
+        self.map2(o, |a, b| s.add_f64s(a, b))
+    }
+    #[inline(always)]
+    fn sub(self, s: S, o: Self) -> Self {
+        self.map2(o, |a, b| s.sub_f64s(a, b))
+    }
+    #[inline(always)]
+    fn mul(self, s: S, o: Self) -> Self {
+        self.map2(o, |a, b| s.mul_f64s(a, b))
+    }
+    #[inline(always)]
+    fn neg(self, s: S) -> Self {
+        Self(self.0.map(|a| s.neg_f64s(a)))
+    }
+    /// `if self > o { self } else { o }` lane by lane (a NaN gives `o`). On x86 that is the
+    /// `max` instruction itself (one operation, not a compare and a blend); pulp's scalar unit
+    /// there, `f64::max`, may differ from it only in the sign of a zero, which no later operation
+    /// of the loop can turn into another value. Elsewhere pulp's `max` need not return `o` for a
+    /// NaN (Arm's propagates it), so it is the compare and the select.
+    #[inline(always)]
+    fn max_or(self, s: S, o: Self) -> Self {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        return self.map2(o, |a, b| s.max_f64s(a, b));
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        return self.map2(o, |a, b| s.select_f64s(s.greater_than_f64s(a, b), a, b));
+    }
+    /// `if self < o { self } else { o }` lane by lane (a NaN gives `o`), as [`V::max_or`].
+    #[inline(always)]
+    fn min_or(self, s: S, o: Self) -> Self {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        return self.map2(o, |a, b| s.min_f64s(a, b));
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        return self.map2(o, |a, b| s.select_f64s(s.less_than_f64s(a, b), a, b));
+    }
+    /// `if mask { self } else { o }`.
+    #[inline(always)]
+    fn select(self, s: S, mask: [S::m64s; REGS], o: Self) -> Self {
+        Self(core::array::from_fn(|i| s.select_f64s(mask[i], self.0[i], o.0[i])))
+    }
+    #[inline(always)]
+    fn cmp(self, o: Self, f: impl Fn(S::f64s, S::f64s) -> S::m64s) -> [S::m64s; REGS] {
+        core::array::from_fn(|i| f(self.0[i], o.0[i]))
     }
 }
 
 /// Each lane's PID coefficients, computed as the scalar [`Pid`] computes its own (so they are
 /// its very numbers).
-struct Lanes<const L: usize> {
-    kp: [f64; L],
-    ki: [f64; L],
-    kd_gain: [f64; L],
+struct Lanes {
+    kp: [f64; LANES],
+    ki: [f64; LANES],
+    kd_gain: [f64; LANES],
     filter_a: f64,
     /// No derivative filter, and no lane's `Kd/Δt · Δe` can overflow while its output stays
     /// within [`DIVERGENCE_BOUND`]: then the scalar loop's `0 · D_{n−1}` is always a zero, and
@@ -222,13 +309,13 @@ struct Lanes<const L: usize> {
     plain_derivative: bool,
 }
 
-impl<const L: usize> Lanes<L> {
-    /// Up to `L` (at least one) gain triples, on a loop whose options `Pid::new` has accepted;
-    /// a short batch repeats its last triple in the spare lanes.
+impl Lanes {
+    /// Up to [`LANES`] (at least one) gain triples, on a loop whose options `Pid::new` has
+    /// accepted; a short batch repeats its last triple in the spare lanes.
     #[inline(always)]
     fn new<P: Plant>(lp: &ClosedLoop<P>, gains: &[Gains]) -> Self {
         let last = gains.len() - 1;
-        let gains: [Gains; L] = core::array::from_fn(|l| gains[l.min(last)]);
+        let gains: [Gains; LANES] = core::array::from_fn(|l| gains[l.min(last)]);
         let ([kp, ki, kd_gain], filter_a) = Pid::coefficients_of(&gains, &lp.options(), lp.dt());
         // Up to the divergence |y| ≤ B at every sample, so |Δe| ≤ 2 (B + max |r|) and
         // |Δy| ≤ 2B.
@@ -238,32 +325,35 @@ impl<const L: usize> Lanes<L> {
     }
 }
 
-/// One batch of the loop on a plant of order `N` in `L` lanes, with the PID's options fixed for
-/// the run (one straight-line loop per combination): each lane's ISE, which is only final where
-/// it is at most `bound` (a lane past it stops counting; a NaN is past every bound).
+/// One batch of the loop on a plant of order `N`, with the PID's options fixed for the run (one
+/// straight-line loop per combination): each lane's ISE, which is only final where it is at
+/// most `bound` (a lane past it stops counting; a NaN is past every bound).
 #[inline(always)]
-fn run<const N: usize, const L: usize, P: Plant>(
+fn run<S: pulp::Simd, const N: usize, P: Plant>(
+    s: S,
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
-    lanes: &Lanes<L>,
+    lanes: &Lanes,
     bound: f64,
-    ring: &mut [[f64; L]],
-) -> [f64; L] {
+    ring: &mut [f64],
+) -> V<S> {
     let o = lp.options();
     match (o.derivative_on, o.anti_windup) {
-        (DerivativeOn::Error, AntiWindup::ClampOnly) => run_with::<N, L, false, 0, P>(lp, plant, lanes, bound, ring),
-        (DerivativeOn::Error, AntiWindup::Conditional) => run_with::<N, L, false, 1, P>(lp, plant, lanes, bound, ring),
+        (DerivativeOn::Error, AntiWindup::ClampOnly) => run_with::<S, N, false, 0, P>(s, lp, plant, lanes, bound, ring),
+        (DerivativeOn::Error, AntiWindup::Conditional) => {
+            run_with::<S, N, false, 1, P>(s, lp, plant, lanes, bound, ring)
+        }
         (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => {
-            run_with::<N, L, false, 2, P>(lp, plant, lanes, bound, ring)
+            run_with::<S, N, false, 2, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::ClampOnly) => {
-            run_with::<N, L, true, 0, P>(lp, plant, lanes, bound, ring)
+            run_with::<S, N, true, 0, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::Conditional) => {
-            run_with::<N, L, true, 1, P>(lp, plant, lanes, bound, ring)
+            run_with::<S, N, true, 1, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
-            run_with::<N, L, true, 2, P>(lp, plant, lanes, bound, ring)
+            run_with::<S, N, true, 2, P>(s, lp, plant, lanes, bound, ring)
         }
     }
 }
@@ -271,34 +361,45 @@ fn run<const N: usize, const L: usize, P: Plant>(
 /// [`run`] for one combination of the PID's options (see [`PidLanes::step`]): the scalar loop's
 /// operations, lane by lane.
 #[inline(always)]
-fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: Plant>(
+fn run_with<S: pulp::Simd, const N: usize, const MEAS: bool, const AW: u8, P: Plant>(
+    s: S,
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
-    lanes: &Lanes<L>,
+    lanes: &Lanes,
     bound: f64,
-    ring: &mut [[f64; L]],
-) -> [f64; L] {
-    let a: [[f64; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| plant.a()[i * N + j]));
-    let b: [f64; N] = core::array::from_fn(|i| plant.b()[i]);
-    let c: [f64; N] = core::array::from_fn(|i| plant.c()[i]);
-    let d = plant.feedthrough();
-    let feedthrough = d != 0.0;
+    ring: &mut [f64],
+) -> V<S> {
+    let a: [[V<S>; N]; N] = core::array::from_fn(|i| core::array::from_fn(|j| V::splat(s, plant.a()[i * N + j])));
+    let b: [V<S>; N] = core::array::from_fn(|i| V::splat(s, plant.b()[i]));
+    let c: [V<S>; N] = core::array::from_fn(|i| V::splat(s, plant.c()[i]));
+    let d = V::splat(s, plant.feedthrough());
+    let feedthrough = plant.feedthrough() != 0.0;
     let (limits, options) = (lp.actuator(), lp.options());
     let tracking = match options.anti_windup {
         AntiWindup::BackCalculation { tracking_time } => lp.dt() / tracking_time,
         _ => 0.0,
     };
-    let mut x = [[0.0; L]; N];
+    let zero = V::splat(s, 0.0);
+    let mut x = [zero; N];
     let mut pid = PidLanes {
-        integral: [0.0; L],
-        derivative: [0.0; L],
-        prev_e: [0.0; L],
-        prev_y: [0.0; L],
-        limits: (limits.min(), limits.max()),
-        tracking,
+        kp: V::load(&lanes.kp),
+        ki: V::load(&lanes.ki),
+        kd_gain: V::load(&lanes.kd_gain),
+        filter_a: V::splat(s, lanes.filter_a),
+        plain_derivative: lanes.plain_derivative,
+        integral: zero,
+        derivative: zero,
+        prev_e: zero,
+        prev_y: zero,
+        limits: (V::splat(s, limits.min()), V::splat(s, limits.max())),
+        tracking: V::splat(s, tracking),
     };
-    let mut ise = [0.0; L];
-    ring.fill([0.0; L]);
+    let mut ise = zero;
+    let bound_v = V::splat(s, bound);
+    // The delay line: `REGS` registers a slot.
+    let ring = S::as_mut_simd_f64s(ring).0;
+    ring.fill(s.splat_f64s(0.0));
+    let (ring, _) = ring.as_chunks_mut::<REGS>();
     let mut head = 0;
     let mut setpoint = lp.setpoint().cursor();
     let mut dist = lp.disturbance().map(|d| (d.profile.cursor(), d.input == DisturbanceInput::PlantInput));
@@ -308,25 +409,17 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
         // feedthrough the scalar loop's `D·0 + c₀x₀` is `c₀x₀` here, and without a disturbance
         // its `+ 0`s are left out: they only change the sign of a zero, which no later operation
         // (no division) can turn into another value.
-        let mut y = [0.0; L];
+        let mut y = zero;
         if feedthrough {
-            let w_known = ring.get(head).copied().unwrap_or([0.0; L]);
-            for l in 0..L {
-                y[l] = d * w_known[l];
-            }
+            let w_known = ring.get(head).map_or(zero, |w| V(*w));
+            y = d.mul(s, w_known);
             for i in 0..N {
-                for l in 0..L {
-                    y[l] += c[i] * x[i][l];
-                }
+                y = y.add(s, c[i].mul(s, x[i]));
             }
         } else if N > 0 {
-            for l in 0..L {
-                y[l] = c[0] * x[0][l];
-            }
+            y = c[0].mul(s, x[0]);
             for i in 1..N {
-                for l in 0..L {
-                    y[l] += c[i] * x[i][l];
-                }
+                y = y.add(s, c[i].mul(s, x[i]));
             }
         }
         let mut load = 0.0;
@@ -334,30 +427,27 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
             let disturbance = cursor.at(k);
             let out_dist = if *at_input { 0.0 } else { disturbance };
             load = if *at_input { disturbance } else { 0.0 };
-            for v in y.iter_mut() {
-                *v += out_dist;
-            }
+            y = y.add(s, V::splat(s, out_dist));
         }
         // No divergence test: see `undecided_above`. A NaN output makes the ISE NaN for good.
-        let r = setpoint.at(k);
+        let r = V::splat(s, setpoint.at(k));
         // The PID of `Pid::update` and the ISE, as in the scalar run.
-        let mut u = [0.0; L];
-        let first = k == 0;
-        pid.step::<MEAS, AW>(lanes, r, &y, first, &mut u, &mut ise);
+        let u = pid.step::<MEAS, AW>(s, r, y, k == 0, &mut ise);
         // A lane is out once its ISE has passed `bound` (or is NaN), and stays so (the ISE only
         // grows, a NaN stays): the batch ends when every lane is, checked every few samples.
-        if k % 8 == 7 && !ise.iter().any(|&v| v <= bound) {
-            return ise;
+        if k % 8 == 7 {
+            let alive = ise.cmp(bound_v, |a, b| s.less_than_or_equal_f64s(a, b));
+            if alive.iter().all(|&m| s.first_true_m64s(m) == core::mem::size_of::<S::f64s>() / 8) {
+                return ise;
+            }
         }
         // u_n (plus a load) into the delay line; x_{n+1} = A x_n + B u_{n−d}.
         let mut w = u;
         if dist.is_some() {
-            for l in 0..L {
-                w[l] = u[l] + load;
-            }
+            w = u.add(s, V::splat(s, load));
         }
         if let Some(slot) = ring.get_mut(head) {
-            w = core::mem::replace(slot, w);
+            w = V(core::mem::replace(slot, w.0));
             head += 1;
             if head == ring.len() {
                 head = 0;
@@ -365,85 +455,84 @@ fn run_with<const N: usize, const L: usize, const MEAS: bool, const AW: u8, P: P
         }
         let xs = x;
         for i in 0..N {
-            for l in 0..L {
-                let mut acc = b[i] * w[l];
-                for j in 0..N {
-                    acc += a[i][j] * xs[j][l];
-                }
-                x[i][l] = acc;
+            let mut acc = b[i].mul(s, w);
+            for j in 0..N {
+                acc = acc.add(s, a[i][j].mul(s, xs[j]));
             }
+            x[i] = acc;
         }
     }
     ise
 }
 
-/// The PID's state in every lane.
-struct PidLanes<const L: usize> {
-    integral: [f64; L],
-    derivative: [f64; L],
-    prev_e: [f64; L],
-    prev_y: [f64; L],
+/// The PID's coefficients and state in every lane.
+struct PidLanes<S: pulp::Simd> {
+    kp: V<S>,
+    ki: V<S>,
+    kd_gain: V<S>,
+    filter_a: V<S>,
+    plain_derivative: bool,
+    integral: V<S>,
+    derivative: V<S>,
+    prev_e: V<S>,
+    prev_y: V<S>,
     /// `(u_min, u_max)`.
-    limits: (f64, f64),
+    limits: (V<S>, V<S>),
     /// `Δt/T_t` of back-calculation.
-    tracking: f64,
+    tracking: V<S>,
 }
 
-impl<const L: usize> PidLanes<L> {
+impl<S: pulp::Simd> PidLanes<S> {
     /// `Saturation::apply` as a `max` and a `min`: `u_min` from `u ≤ u_min` or NaN, then `u_max`
     /// from that at or above `u_max` (the same value as the scalar clamp, since `u_min < u_max`).
     #[inline(always)]
-    fn apply(&self, u: f64) -> f64 {
-        let low = if u > self.limits.0 { u } else { self.limits.0 };
-        if low < self.limits.1 { low } else { self.limits.1 }
+    fn apply(&self, s: S, u: V<S>) -> V<S> {
+        u.max_or(s, self.limits.0).min_or(s, self.limits.1)
     }
 
-    /// One `Pid::update` in every lane: derivative on the measurement (`MEAS`) or the error,
-    /// anti-windup by clamping only (`AW = 0`), conditional integration (1) or back-calculation (2);
-    /// and `e²` added to the ISE.
+    /// One `Pid::update` in every lane, returning `u`: derivative on the measurement (`MEAS`) or
+    /// the error, anti-windup by clamping only (`AW = 0`), conditional integration (1) or
+    /// back-calculation (2); and `e²` added to the ISE.
     #[inline(always)]
-    fn step<const MEAS: bool, const AW: u8>(
-        &mut self,
-        lanes: &Lanes<L>,
-        r: f64,
-        y: &[f64; L],
-        first: bool,
-        u: &mut [f64; L],
-        ise: &mut [f64; L],
-    ) {
-        for l in 0..L {
-            let e = r - y[l];
-            let delta = if MEAS { -(y[l] - if first { y[l] } else { self.prev_y[l] }) } else { e - self.prev_e[l] };
-            self.prev_e[l] = e;
-            self.prev_y[l] = y[l];
-            let dd = if lanes.plain_derivative {
-                lanes.kd_gain[l] * delta
-            } else {
-                lanes.filter_a * self.derivative[l] + lanes.kd_gain[l] * delta
-            };
-            self.derivative[l] = dd;
-            let p = lanes.kp[l] * e;
-            let candidate = self.integral[l] + lanes.ki[l] * e;
-            let v = p + candidate + dd;
-            let clamped = self.apply(v);
-            u[l] = match AW {
-                0 => {
-                    self.integral[l] = candidate;
-                    clamped
-                }
-                1 => {
-                    let winding = (v > clamped) & (e > 0.0) | (v < clamped) & (e < 0.0);
-                    let held = self.apply(p + self.integral[l] + dd);
-                    self.integral[l] = if winding { self.integral[l] } else { candidate };
-                    if winding { held } else { clamped }
-                }
-                _ => {
-                    self.integral[l] = candidate + self.tracking * (clamped - v);
-                    clamped
-                }
-            };
-            ise[l] += e * e;
-        }
+    fn step<const MEAS: bool, const AW: u8>(&mut self, s: S, r: V<S>, y: V<S>, first: bool, ise: &mut V<S>) -> V<S> {
+        let e = r.sub(s, y);
+        let delta = if MEAS { y.sub(s, if first { y } else { self.prev_y }).neg(s) } else { e.sub(s, self.prev_e) };
+        self.prev_e = e;
+        self.prev_y = y;
+        let dd = if self.plain_derivative {
+            self.kd_gain.mul(s, delta)
+        } else {
+            self.filter_a.mul(s, self.derivative).add(s, self.kd_gain.mul(s, delta))
+        };
+        self.derivative = dd;
+        let p = self.kp.mul(s, e);
+        let candidate = self.integral.add(s, self.ki.mul(s, e));
+        let v = p.add(s, candidate).add(s, dd);
+        let clamped = self.apply(s, v);
+        let u = match AW {
+            0 => {
+                self.integral = candidate;
+                clamped
+            }
+            1 => {
+                let zero = V::splat(s, 0.0);
+                let up = v.cmp(clamped, |a, b| s.greater_than_f64s(a, b));
+                let down = v.cmp(clamped, |a, b| s.less_than_f64s(a, b));
+                let pos = e.cmp(zero, |a, b| s.greater_than_f64s(a, b));
+                let neg = e.cmp(zero, |a, b| s.less_than_f64s(a, b));
+                let winding: [S::m64s; REGS] =
+                    core::array::from_fn(|i| s.or_m64s(s.and_m64s(up[i], pos[i]), s.and_m64s(down[i], neg[i])));
+                let held = self.apply(s, p.add(s, self.integral).add(s, dd));
+                self.integral = self.integral.select(s, winding, candidate);
+                held.select(s, winding, clamped)
+            }
+            _ => {
+                self.integral = candidate.add(s, self.tracking.mul(s, clamped.sub(s, v)));
+                clamped
+            }
+        };
+        *ise = ise.add(s, e.mul(s, e));
+        u
     }
 }
 
@@ -500,12 +589,23 @@ mod tests {
         lp.simulate_bounded(g, &mut traj, bound).ok().flatten().unwrap_or(f64::INFINITY)
     }
 
-    /// `ise_batch` with the lanes per batch forced to `width`, so both widths run on any machine;
-    /// and how many lanes were left undecided (run one by one).
-    fn batch_at_counted(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> (Vec<f64>, usize) {
+    /// Every vector unit the tests can force on this machine (the scalar one on any).
+    fn units() -> Vec<Unit> {
+        #[cfg(target_arch = "x86_64")]
+        let units = vec![Unit::Machine, Unit::Scalar, Unit::V3, Unit::V4];
+        #[cfg(not(target_arch = "x86_64"))]
+        let units = vec![Unit::Machine, Unit::Scalar];
+        units
+    }
+
+    /// `ise_batch` on `unit` (`None` if the machine lacks it), and how many lanes were left
+    /// undecided (run one by one).
+    fn batch_at_counted(lp: &ClosedLoop, gains: &[Gains], bound: f64, unit: Unit) -> Option<(Vec<f64>, usize)> {
         let (mut ring, mut out, mut undecided) = (Vec::new(), vec![0.0; gains.len()], 0);
         for (g, o) in gains.chunks(LANES).zip(out.chunks_mut(LANES)) {
-            assert!(lp.simd_lanes_at(g, bound, &mut ring, o, Some(width)).unwrap());
+            if !lp.simd_lanes_at(g, bound, &mut ring, o, unit).unwrap() {
+                return None;
+            }
             for (g, o) in g.iter().zip(o.iter_mut()) {
                 if o.is_nan() {
                     undecided += 1;
@@ -513,11 +613,15 @@ mod tests {
                 }
             }
         }
-        (out, undecided)
+        Some((out, undecided))
     }
 
-    fn batch_at(lp: &ClosedLoop, gains: &[Gains], bound: f64, width: usize) -> Vec<f64> {
-        batch_at_counted(lp, gains, bound, width).0
+    /// `ise_batch` on every unit the machine has.
+    fn batch_on_units(lp: &ClosedLoop, gains: &[Gains], bound: f64) -> Vec<Vec<f64>> {
+        let all: Vec<_> =
+            units().into_iter().filter_map(|u| batch_at_counted(lp, gains, bound, u)).map(|r| r.0).collect();
+        assert!(all.len() >= 2, "the machine's unit and the scalar one");
+        all
     }
 
     /// Gains from gentle to unstable (and one absurd `Kd`), a count that is not a multiple of the
@@ -579,11 +683,13 @@ mod tests {
                 for (mut lp, bound) in [(plain, f64::INFINITY), (loaded.clone(), f64::INFINITY), (loaded, 40.0)] {
                     let mut out = vec![0.0; gains.len()];
                     lp.ise_batch(&gains, bound, &mut out).unwrap();
-                    let (eight, sixteen) = (batch_at(&lp, &gains, bound, 8), batch_at(&lp, &gains, bound, 16));
+                    let each = batch_on_units(&lp, &gains, bound);
                     for (i, gi) in gains.iter().enumerate() {
                         let want = scalar(&mut lp, *gi, bound).to_bits();
                         assert_eq!(want, out[i].to_bits(), "{g:?} {gi:?} {bound}");
-                        assert_eq!((want, want), (eight[i].to_bits(), sixteen[i].to_bits()), "{g:?} {gi:?} {bound}");
+                        for on in &each {
+                            assert_eq!(want, on[i].to_bits(), "{g:?} {gi:?} {bound}");
+                        }
                     }
                 }
             }
@@ -613,10 +719,13 @@ mod tests {
         gains.extend([Gains::new(1e-3, 4.0, 1e303).unwrap(), Gains::new(1e300, 1.0, 1.0).unwrap()]);
         let mut out = vec![0.0; gains.len()];
         lp.ise_batch(&gains, f64::INFINITY, &mut out).unwrap();
-        let (eight, sixteen) = (batch_at(&lp, &gains, f64::INFINITY, 8), batch_at(&lp, &gains, f64::INFINITY, 16));
+        let each = batch_on_units(&lp, &gains, f64::INFINITY);
         for (i, g) in gains.iter().enumerate() {
             let want = scalar(&mut lp, *g, f64::INFINITY).to_bits();
-            assert_eq!((want, want, want), (out[i].to_bits(), eight[i].to_bits(), sixteen[i].to_bits()), "{g:?}");
+            assert_eq!(want, out[i].to_bits(), "{g:?}");
+            for on in &each {
+                assert_eq!(want, on[i].to_bits(), "{g:?}");
+            }
         }
         assert!(out.iter().filter(|v| v.is_infinite()).count() > 5, "{out:?}");
     }
@@ -628,8 +737,8 @@ mod tests {
         let lp = crate::paper::closed_loop().unwrap();
         let gains: Vec<Gains> =
             (0..64).map(|k| Gains::new(0.25 * k as f64, 2.0 + k as f64 * 0.2, 4.0).unwrap()).collect();
-        for width in [8, 16] {
-            let (out, undecided) = batch_at_counted(&lp, &gains, f64::INFINITY, width);
+        for unit in units() {
+            let Some((out, undecided)) = batch_at_counted(&lp, &gains, f64::INFINITY, unit) else { continue };
             assert_eq!(undecided, 0);
             for (g, o) in gains.iter().zip(&out) {
                 assert_eq!(scalar(&mut lp.clone(), *g, f64::INFINITY).to_bits(), o.to_bits());
@@ -660,7 +769,7 @@ mod tests {
         .unwrap();
         let gains: Vec<Gains> = (1..=20).map(|k| Gains::new(0.01 * k as f64, 3.0, 0.0).unwrap()).collect();
         for bound in [f64::INFINITY, 1e23] {
-            let (out, undecided) = batch_at_counted(&lp, &gains, bound, 16);
+            let (out, undecided) = batch_at_counted(&lp, &gains, bound, Unit::Machine).unwrap();
             assert_eq!(undecided, if bound.is_finite() { 0 } else { gains.len() });
             let mut via = vec![0.0; gains.len()];
             lp.ise_batch(&gains, bound, &mut via).unwrap();
