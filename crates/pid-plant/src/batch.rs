@@ -4,13 +4,13 @@
 //! Independent runs of one loop differ only in their gains, so a batch of runs is the same
 //! recurrence on vectors of values, one per run: every operation of the scalar loop, in the same
 //! order, lane by lane. The kernel is written on pulp's vector registers, two a variable, for the
-//! unit pulp's safe runtime dispatch selects: sixteen lanes with AVX-512, eight with AVX2, two
-//! with pulp's scalar unit. Because each lane performs exactly the scalar loop's IEEE operations
-//! (no fused multiply-adds), every ISE is **bit-identical** to
+//! unit pulp's safe runtime dispatch selects: sixteen lanes with AVX-512, eight with AVX2, four
+//! with Arm's NEON, two on pulp's scalar unit. Because each lane performs exactly the scalar
+//! loop's IEEE operations (no fused multiply-adds), every ISE is **bit-identical** to
 //! [`crate::ClosedLoop::simulate_bounded`]'s on every unit. A lane whose partial ISE passes the
-//! bound stops counting, as the scalar run stops; the batch ends when every lane has. The lanes
-//! watch divergence through the ISE (see `undecided_above` in the source): the rare run they
-//! cannot decide is run one by one.
+//! bound is out (its later samples no longer matter), as the scalar run stops there; the batch
+//! ends early when every lane is. The lanes watch divergence through the ISE (see
+//! `undecided_above` in the source): the rare run they cannot decide is run one by one.
 
 use crate::closed_loop::{ClosedLoop, DIVERGENCE_BOUND, DisturbanceInput};
 use crate::discrete::DiscretePlant;
@@ -79,15 +79,17 @@ impl<P: Plant> ClosedLoop<P> {
         Ok(())
     }
 
-    /// Up to [`LANES`] runs in SIMD lanes into `out` (as [`ClosedLoop::ise_batch`]), with `ring`
-    /// as the lanes' delay line (sized here, kept by the caller to not allocate again); `false`,
-    /// with nothing done, when the plant has no fixed-order linear kernel.
+    /// The runs of `gains` in SIMD lanes into `out` (one slot each; `bound` not NaN), with
+    /// `ring` as the lanes' delay line (sized here, kept by the caller to not allocate again);
+    /// `false`, with nothing done, when the plant has no fixed-order linear kernel or the
+    /// setpoint comes near the divergence bound (see [`undecided_above`]).
     ///
     /// A lane's result is NaN when the lanes cannot decide it: its ISE passed
     /// [`undecided_above`] (but not `bound`), so its output may have left the divergence bound.
     /// The caller runs that gain triple one by one. Otherwise it is the scalar run's result, bit
     /// for bit: its ISE, or `+∞` where that run diverges or passes `bound`.
     pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
+        debug_assert!(gains.len() == out.len() && !bound.is_nan());
         self.simd_lanes_at(gains, bound, ring, out, Unit::Machine)
     }
 
@@ -118,16 +120,18 @@ impl<P: Plant> ClosedLoop<P> {
 }
 
 /// The ISE above which a lane's run may have diverged, for setpoints within `±r_max`; `None`
-/// when the setpoint itself comes near the divergence bound `B` (the lanes do not run then).
+/// when the setpoint itself comes near the divergence bound `B = 10¹²` (the lanes do not run
+/// then).
 ///
-/// The lanes do not watch the output for divergence: that took a running `max |y|` a lane-sample
-/// and two registers a variable. They use the ISE instead. A run whose output leaves `±B` at
-/// some sample has `|e| = |r − y| > B − r_max` there, so its ISE from then on is at least
+/// The lanes test no output against `B`, which would cost every lane-sample an absolute value
+/// and a running maximum; they use the ISE instead. A run whose output leaves `±B` at some
+/// sample has `|e| = |r − y| > B − r_max` there, so its ISE from then on is at least
 /// `(B − r_max)²` (up to three roundings: the ISE is a sum of non-negative terms, and rounding
 /// is monotone). A lane whose final ISE is at most half that never diverged, and its ISE is the
-/// scalar run's. A lane above it is left to the scalar run: on a stable plant behind an
-/// actuator's limits the output stays far below `B`, so that never happens; a diverging lane
-/// on an unstable plant costs one scalar run, which stops at the divergence.
+/// scalar run's. A lane above it (and within the caller's bound) is left to the scalar run.
+/// That takes a horizon's worth of errors of order 10¹¹ — for the paper's loop, whose actuator
+/// limits hold the output within ±10⁶, it never happens; a diverging lane on an unstable plant
+/// costs one scalar run, which stops at the divergence.
 fn undecided_above(r_max: f64) -> Option<f64> {
     let margin = DIVERGENCE_BOUND - r_max;
     (margin >= 0.5 * DIVERGENCE_BOUND).then_some(0.5 * margin * margin)
@@ -171,7 +175,8 @@ impl Unit {
 const REGS: usize = 2;
 
 /// A call's batches as one pulp operation: `with_simd` is inlined into the function pulp
-/// compiles for the vector unit, and so is everything it calls (`#[inline(always)]`).
+/// compiles for the vector unit, and so is the kernel it calls (`#[inline(always)]`, as are
+/// pulp's operations).
 struct Kernel<'a, P> {
     lp: &'a ClosedLoop<P>,
     plant: &'a DiscretePlant,
@@ -188,20 +193,24 @@ impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) {
         let Kernel { lp, plant, gains, bound, undecided, ring, out } = self;
-        // Lanes a batch: `REGS` registers of f64 (16 with AVX-512, 8 with AVX2, 2 without).
+        // Lanes a batch: `REGS` registers of f64 (16 with AVX-512, 8 with AVX2, 4 with NEON, 2
+        // on the scalar unit).
         let lanes = REGS * (core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>());
         debug_assert!(lanes <= LANES);
-        // The lanes' own bound: past `undecided` (if lower), a lane stops counting too.
+        // The lanes' own bound: past `undecided` (if lower), a lane is out too.
         let limit = bound.min(undecided);
         let ring = &mut ring[..plant.delay_samples() * lanes];
         for (g, o) in gains.chunks(lanes).zip(out.chunks_mut(lanes)) {
             let coefficients = Lanes::new(lp, g);
-            let ise = match plant.order() {
-                0 => run::<S, 0, P>(simd, lp, plant, &coefficients, limit, ring),
-                1 => run::<S, 1, P>(simd, lp, plant, &coefficients, limit, ring),
-                2 => run::<S, 2, P>(simd, lp, plant, &coefficients, limit, ring),
-                3 => run::<S, 3, P>(simd, lp, plant, &coefficients, limit, ring),
-                _ => run::<S, 4, P>(simd, lp, plant, &coefficients, limit, ring),
+            let ise = match (plant.order(), last_only(plant.c())) {
+                (0, _) => run::<S, 0, false, P>(simd, lp, plant, &coefficients, limit, ring),
+                (1, _) => run::<S, 1, false, P>(simd, lp, plant, &coefficients, limit, ring),
+                (2, false) => run::<S, 2, false, P>(simd, lp, plant, &coefficients, limit, ring),
+                (2, true) => run::<S, 2, true, P>(simd, lp, plant, &coefficients, limit, ring),
+                (3, false) => run::<S, 3, false, P>(simd, lp, plant, &coefficients, limit, ring),
+                (3, true) => run::<S, 3, true, P>(simd, lp, plant, &coefficients, limit, ring),
+                (_, false) => run::<S, 4, false, P>(simd, lp, plant, &coefficients, limit, ring),
+                (_, true) => run::<S, 4, true, P>(simd, lp, plant, &coefficients, limit, ring),
             };
             let mut ise_lanes = [0.0; LANES];
             for (slot, v) in S::as_mut_simd_f64s(&mut ise_lanes).0.iter_mut().zip(ise.0) {
@@ -218,6 +227,19 @@ impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
             }
         }
     }
+}
+
+/// Whether the output map `C` is zero but for its last entry: `y = c_{N−1} x_{N−1}`, as for
+/// every all-pole plant in the controllable canonical form.
+///
+/// The scalar loop's `0 · x_i` terms are then left out: for a finite `x_i` they are zeros, which
+/// change at most the sign of a zero sum, and no later operation of the loop (no division) can
+/// turn that into another value. Where some `x_i` is not finite at a sample, the scalar run's
+/// output is NaN there and it stops as diverged; every row of `A x` adds all of `x`, so at the
+/// next sample every state is infinite or NaN, hence the lanes' output too, and the lane's ISE
+/// is past every bound; at the last sample the lanes test the state itself.
+fn last_only(c: &[f64]) -> bool {
+    matches!(c.split_last(), Some((&last, rest)) if last != 0.0 && rest.iter().all(|&ci| ci == 0.0))
 }
 
 /// One value per lane: [`REGS`] registers of the vector unit `S`. Every operation is the IEEE
@@ -327,9 +349,10 @@ impl Lanes {
 
 /// One batch of the loop on a plant of order `N`, with the PID's options fixed for the run (one
 /// straight-line loop per combination): each lane's ISE, which is only final where it is at
-/// most `bound` (a lane past it stops counting; a NaN is past every bound).
+/// most `bound` (a lane past it is out, and the run ends early when every lane is; a NaN is past
+/// every bound).
 #[inline(always)]
-fn run<S: pulp::Simd, const N: usize, P: Plant>(
+fn run<S: pulp::Simd, const N: usize, const LAST: bool, P: Plant>(
     s: S,
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
@@ -339,29 +362,31 @@ fn run<S: pulp::Simd, const N: usize, P: Plant>(
 ) -> V<S> {
     let o = lp.options();
     match (o.derivative_on, o.anti_windup) {
-        (DerivativeOn::Error, AntiWindup::ClampOnly) => run_with::<S, N, false, 0, P>(s, lp, plant, lanes, bound, ring),
+        (DerivativeOn::Error, AntiWindup::ClampOnly) => {
+            run_with::<S, N, LAST, false, 0, P>(s, lp, plant, lanes, bound, ring)
+        }
         (DerivativeOn::Error, AntiWindup::Conditional) => {
-            run_with::<S, N, false, 1, P>(s, lp, plant, lanes, bound, ring)
+            run_with::<S, N, LAST, false, 1, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => {
-            run_with::<S, N, false, 2, P>(s, lp, plant, lanes, bound, ring)
+            run_with::<S, N, LAST, false, 2, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::ClampOnly) => {
-            run_with::<S, N, true, 0, P>(s, lp, plant, lanes, bound, ring)
+            run_with::<S, N, LAST, true, 0, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::Conditional) => {
-            run_with::<S, N, true, 1, P>(s, lp, plant, lanes, bound, ring)
+            run_with::<S, N, LAST, true, 1, P>(s, lp, plant, lanes, bound, ring)
         }
         (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
-            run_with::<S, N, true, 2, P>(s, lp, plant, lanes, bound, ring)
+            run_with::<S, N, LAST, true, 2, P>(s, lp, plant, lanes, bound, ring)
         }
     }
 }
 
 /// [`run`] for one combination of the PID's options (see [`PidLanes::step`]): the scalar loop's
-/// operations, lane by lane.
+/// operations, lane by lane (`LAST`: only `C`'s last entry is not zero, see [`last_only`]).
 #[inline(always)]
-fn run_with<S: pulp::Simd, const N: usize, const MEAS: bool, const AW: u8, P: Plant>(
+fn run_with<S: pulp::Simd, const N: usize, const LAST: bool, const MEAS: bool, const AW: u8, P: Plant>(
     s: S,
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
@@ -410,15 +435,16 @@ fn run_with<S: pulp::Simd, const N: usize, const MEAS: bool, const AW: u8, P: Pl
         // its `+ 0`s are left out: they only change the sign of a zero, which no later operation
         // (no division) can turn into another value.
         let mut y = zero;
+        let from = if LAST { N - 1 } else { 0 };
         if feedthrough {
             let w_known = ring.get(head).map_or(zero, |w| V(*w));
             y = d.mul(s, w_known);
-            for i in 0..N {
+            for i in from..N {
                 y = y.add(s, c[i].mul(s, x[i]));
             }
         } else if N > 0 {
-            y = c[0].mul(s, x[0]);
-            for i in 1..N {
+            y = c[from].mul(s, x[from]);
+            for i in from + 1..N {
                 y = y.add(s, c[i].mul(s, x[i]));
             }
         }
@@ -451,6 +477,13 @@ fn run_with<S: pulp::Simd, const N: usize, const MEAS: bool, const AW: u8, P: Pl
             head += 1;
             if head == ring.len() {
                 head = 0;
+            }
+        }
+        if LAST && k + 1 == horizon {
+            // The states the output left out, at the last sample: `x − x` is +0 where `x` is
+            // finite (the ISE keeps its bits) and NaN where not (the ISE becomes NaN).
+            for xi in &x[..N - 1] {
+                ise = ise.add(s, xi.sub(s, *xi));
             }
         }
         let xs = x;
@@ -624,10 +657,10 @@ mod tests {
         all
     }
 
-    /// Gains from gentle to unstable (and one absurd `Kd`), a count that is not a multiple of the
-    /// lanes.
+    /// Gains from gentle to unstable (and one absurd `Kd`), a count that is not a multiple of any
+    /// unit's lanes.
     fn spread() -> Vec<Gains> {
-        (0..37)
+        (0..38)
             .map(|k| {
                 let k = k as f64;
                 Gains::new(0.3 * k, 2.0 + (k * 1.7) % 13.0, (k * 0.9) % 6.0).unwrap()
@@ -712,9 +745,9 @@ mod tests {
             input: DisturbanceInput::Output,
             profile: Profile::steps(0.0, &[(50, 1.0)]).unwrap(),
         });
-        // Kp = 50 on a loop that barely limits u: most of these diverge. The last batch has a
-        // Kd whose `Kd/Δt · Δe` can overflow, so it runs the derivative's full recurrence
-        // (`0 · ∞` is NaN), which the first two batches (no filter) skip.
+        // Kp up to 100 on a loop that barely limits u: most of these diverge. The batches with
+        // the last two triples have a Kd whose `Kd/Δt · Δe` can overflow, so they run the
+        // derivative's full recurrence (`0 · ∞` is NaN), which the other batches skip.
         let mut gains: Vec<Gains> = (0..40).map(|k| Gains::new(2.5 * k as f64, 4.0, 1.0).unwrap()).collect();
         gains.extend([Gains::new(1e-3, 4.0, 1e303).unwrap(), Gains::new(1e300, 1.0, 1.0).unwrap()]);
         let mut out = vec![0.0; gains.len()];
@@ -728,6 +761,52 @@ mod tests {
             }
         }
         assert!(out.iter().filter(|v| v.is_infinite()).count() > 5, "{out:?}");
+    }
+
+    #[test]
+    fn overflowing_states_at_every_horizon_match_the_scalar_loop() {
+        // An unstable all-pole plant (only C's last entry is not zero) behind absurd limits: the
+        // states overflow to infinity and NaN within the horizon; every horizon puts the first
+        // non-finite sample elsewhere relative to the end.
+        let g = TransferFunction::new(&[1.0], &[1.0, 0.5, -0.5]).unwrap();
+        let plant = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        assert!(last_only(plant.c()), "{:?}", plant.c());
+        let gains: Vec<Gains> = [1e-3, 0.5, 3.0, 1e150, 1e299]
+            .iter()
+            .flat_map(|&kp| [Gains::new(kp, 2.0, 0.0).unwrap(), Gains::new(kp, 1e-3, 1.0).unwrap()])
+            .collect();
+        let (mut finite, mut infinite, mut absurd) = (0, 0, false);
+        for horizon in 1..=90 {
+            let mut lp = ClosedLoop::new(
+                plant.clone(),
+                Saturation::new(-1e300, 1e300).unwrap(),
+                PidOptions::default(),
+                Profile::constant(2.0).unwrap(),
+                horizon,
+            )
+            .unwrap();
+            for bound in [f64::INFINITY, 1e30, 5.0] {
+                let each = batch_on_units(&lp, &gains, bound);
+                for (i, gi) in gains.iter().enumerate() {
+                    let want = scalar(&mut lp, *gi, bound);
+                    (finite, infinite) =
+                        (finite + usize::from(want.is_finite()), infinite + usize::from(want.is_infinite()));
+                    for on in &each {
+                        assert_eq!(want.to_bits(), on[i].to_bits(), "{gi:?} {horizon} {bound}");
+                    }
+                }
+            }
+            let mut traj = Trajectory::with_capacity(horizon);
+            absurd |= gains.iter().any(|g| {
+                let _ = lp.simulate(*g, &mut traj);
+                traj.u.iter().any(|v| v.abs() > 1e250)
+            });
+        }
+        // The lanes go on past the scalar runs' divergence with inputs like those, under which
+        // the plant overflows well within the horizons.
+        let open = plant.simulate(&[1e300; 90]);
+        assert!(absurd && open.iter().any(|y| !y.is_finite()), "{open:?}");
+        assert!(finite > 100 && infinite > 100, "{finite} {infinite}");
     }
 
     #[test]

@@ -176,7 +176,7 @@ impl Pid {
         })
     }
 
-    /// `[Kp, Ki (per sample), Kd/Δt after the filter], the filter's pole` of `L` controllers whose
+    /// `([Kp, Ki (per sample), Kd/Δt after the filter], the filter's pole)` of `L` controllers whose
     /// `options` and `dt` [`Pid::new`] has accepted: a scalar controller's very numbers (it is
     /// `L = 1`), and what the batched loop runs in its lanes, computed lane-wise (vectorised).
     #[inline(always)]
