@@ -254,6 +254,15 @@ impl<S: pulp::Simd> Clone for V<S> {
 }
 impl<S: pulp::Simd> Copy for V<S> {}
 
+/// `s.op(a[r], b[r])` for each of the [`REGS`] registers, written out (no closure or loop to
+/// instantiate: an unoptimised build compiles every kernel's many copies of these in seconds).
+macro_rules! per_reg {
+    ($s:ident . $op:ident ($a:expr, $b:expr)) => {
+        [$s.$op($a[0], $b[0]), $s.$op($a[1], $b[1])]
+    };
+}
+const _: () = assert!(REGS == 2, "per_reg! writes out two registers");
+
 impl<S: pulp::Simd> V<S> {
     #[inline(always)]
     fn splat(s: S, v: f64) -> Self {
@@ -263,27 +272,23 @@ impl<S: pulp::Simd> V<S> {
     #[inline(always)]
     fn load(a: &[f64; LANES]) -> Self {
         let regs = S::as_simd_f64s(a).0;
-        Self(core::array::from_fn(|i| regs[i]))
-    }
-    #[inline(always)]
-    fn map2(self, o: Self, f: impl Fn(S::f64s, S::f64s) -> S::f64s) -> Self {
-        Self(core::array::from_fn(|i| f(self.0[i], o.0[i])))
+        Self([regs[0], regs[1]])
     }
     #[inline(always)]
     fn add(self, s: S, o: Self) -> Self {
-        self.map2(o, |a, b| s.add_f64s(a, b))
+        Self(per_reg!(s.add_f64s(self.0, o.0)))
     }
     #[inline(always)]
     fn sub(self, s: S, o: Self) -> Self {
-        self.map2(o, |a, b| s.sub_f64s(a, b))
+        Self(per_reg!(s.sub_f64s(self.0, o.0)))
     }
     #[inline(always)]
     fn mul(self, s: S, o: Self) -> Self {
-        self.map2(o, |a, b| s.mul_f64s(a, b))
+        Self(per_reg!(s.mul_f64s(self.0, o.0)))
     }
     #[inline(always)]
     fn neg(self, s: S) -> Self {
-        Self(self.0.map(|a| s.neg_f64s(a)))
+        Self([s.neg_f64s(self.0[0]), s.neg_f64s(self.0[1])])
     }
     /// `if self > o { self } else { o }` lane by lane (a NaN gives `o`). On x86 that is the
     /// `max` instruction itself (one operation, not a compare and a blend); pulp's scalar unit
@@ -293,26 +298,41 @@ impl<S: pulp::Simd> V<S> {
     #[inline(always)]
     fn max_or(self, s: S, o: Self) -> Self {
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        return self.map2(o, |a, b| s.max_f64s(a, b));
+        return Self(per_reg!(s.max_f64s(self.0, o.0)));
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        return self.map2(o, |a, b| s.select_f64s(s.greater_than_f64s(a, b), a, b));
+        return self.select(s, self.gt(s, o), o);
     }
     /// `if self < o { self } else { o }` lane by lane (a NaN gives `o`), as [`V::max_or`].
     #[inline(always)]
     fn min_or(self, s: S, o: Self) -> Self {
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        return self.map2(o, |a, b| s.min_f64s(a, b));
+        return Self(per_reg!(s.min_f64s(self.0, o.0)));
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        return self.map2(o, |a, b| s.select_f64s(s.less_than_f64s(a, b), a, b));
+        return self.select(s, self.lt(s, o), o);
     }
     /// `if mask { self } else { o }`.
     #[inline(always)]
     fn select(self, s: S, mask: [S::m64s; REGS], o: Self) -> Self {
-        Self(core::array::from_fn(|i| s.select_f64s(mask[i], self.0[i], o.0[i])))
+        [s.select_f64s(mask[0], self.0[0], o.0[0]), s.select_f64s(mask[1], self.0[1], o.0[1])].into()
     }
     #[inline(always)]
-    fn cmp(self, o: Self, f: impl Fn(S::f64s, S::f64s) -> S::m64s) -> [S::m64s; REGS] {
-        core::array::from_fn(|i| f(self.0[i], o.0[i]))
+    fn gt(self, s: S, o: Self) -> [S::m64s; REGS] {
+        per_reg!(s.greater_than_f64s(self.0, o.0))
+    }
+    #[inline(always)]
+    fn lt(self, s: S, o: Self) -> [S::m64s; REGS] {
+        per_reg!(s.less_than_f64s(self.0, o.0))
+    }
+    #[inline(always)]
+    fn le(self, s: S, o: Self) -> [S::m64s; REGS] {
+        per_reg!(s.less_than_or_equal_f64s(self.0, o.0))
+    }
+}
+
+impl<S: pulp::Simd> From<[S::f64s; REGS]> for V<S> {
+    #[inline(always)]
+    fn from(regs: [S::f64s; REGS]) -> Self {
+        Self(regs)
     }
 }
 
@@ -462,7 +482,7 @@ fn run_with<S: pulp::Simd, const N: usize, const LAST: bool, const MEAS: bool, c
         // A lane is out once its ISE has passed `bound` (or is NaN), and stays so (the ISE only
         // grows, a NaN stays): the batch ends when every lane is, checked every few samples.
         if k % 8 == 7 {
-            let alive = ise.cmp(bound_v, |a, b| s.less_than_or_equal_f64s(a, b));
+            let alive = ise.le(s, bound_v);
             if alive.iter().all(|&m| s.first_true_m64s(m) == core::mem::size_of::<S::f64s>() / 8) {
                 return ise;
             }
@@ -549,12 +569,9 @@ impl<S: pulp::Simd> PidLanes<S> {
             }
             1 => {
                 let zero = V::splat(s, 0.0);
-                let up = v.cmp(clamped, |a, b| s.greater_than_f64s(a, b));
-                let down = v.cmp(clamped, |a, b| s.less_than_f64s(a, b));
-                let pos = e.cmp(zero, |a, b| s.greater_than_f64s(a, b));
-                let neg = e.cmp(zero, |a, b| s.less_than_f64s(a, b));
-                let winding: [S::m64s; REGS] =
-                    core::array::from_fn(|i| s.or_m64s(s.and_m64s(up[i], pos[i]), s.and_m64s(down[i], neg[i])));
+                let (up, down, pos, neg) = (v.gt(s, clamped), v.lt(s, clamped), e.gt(s, zero), e.lt(s, zero));
+                let (up, down) = (per_reg!(s.and_m64s(up, pos)), per_reg!(s.and_m64s(down, neg)));
+                let winding = per_reg!(s.or_m64s(up, down));
                 let held = self.apply(s, p.add(s, self.integral).add(s, dd));
                 self.integral = self.integral.select(s, winding, candidate);
                 held.select(s, winding, clamped)
