@@ -20,8 +20,8 @@ use crate::pid::{AntiWindup, DerivativeOn, Pid};
 use crate::plant::Plant;
 
 /// The most runs a batch holds: sixteen, two AVX-512 registers of f64. With AVX2 a batch is
-/// eight (two registers of four), with pulp's scalar unit two; two registers a variable is the
-/// fastest measured with either (see `docs/PERFORMANCE.md`).
+/// eight (two registers of four), with NEON four, with pulp's scalar unit two: two registers a
+/// variable, the fastest measured (see `docs/PERFORMANCE.md`).
 pub const LANES: usize = 16;
 
 impl<P: Plant> ClosedLoop<P> {
@@ -313,7 +313,7 @@ impl<S: pulp::Simd> V<S> {
     /// `if mask { self } else { o }`.
     #[inline(always)]
     fn select(self, s: S, mask: [S::m64s; REGS], o: Self) -> Self {
-        [s.select_f64s(mask[0], self.0[0], o.0[0]), s.select_f64s(mask[1], self.0[1], o.0[1])].into()
+        Self([s.select_f64s(mask[0], self.0[0], o.0[0]), s.select_f64s(mask[1], self.0[1], o.0[1])])
     }
     #[inline(always)]
     fn gt(self, s: S, o: Self) -> [S::m64s; REGS] {
@@ -326,13 +326,6 @@ impl<S: pulp::Simd> V<S> {
     #[inline(always)]
     fn le(self, s: S, o: Self) -> [S::m64s; REGS] {
         per_reg!(s.less_than_or_equal_f64s(self.0, o.0))
-    }
-}
-
-impl<S: pulp::Simd> From<[S::f64s; REGS]> for V<S> {
-    #[inline(always)]
-    fn from(regs: [S::f64s; REGS]) -> Self {
-        Self(regs)
     }
 }
 
