@@ -115,7 +115,17 @@ impl<P: Plant> ClosedLoop<P> {
         // The options, Δt and limits are the same for every lane: `Pid::new` checks them once.
         Pid::new(first, self.options(), self.dt(), Some(self.actuator()))?;
         ring.resize(plant.delay_samples() * LANES, 0.0);
-        Ok(unit.run(Kernel { lp: self, plant, gains, bound, undecided, ring, out }).is_some())
+        let args = Args { lp: self, plant, gains, bound, undecided, ring, out };
+        Ok(match (plant.order(), last_only(plant.c())) {
+            (0, _) => dispatch::<0, false, P>(unit, args),
+            (1, _) => dispatch::<1, false, P>(unit, args),
+            (2, false) => dispatch::<2, false, P>(unit, args),
+            (2, true) => dispatch::<2, true, P>(unit, args),
+            (3, false) => dispatch::<3, false, P>(unit, args),
+            (3, true) => dispatch::<3, true, P>(unit, args),
+            (_, false) => dispatch::<4, false, P>(unit, args),
+            (_, true) => dispatch::<4, true, P>(unit, args),
+        })
     }
 }
 
@@ -174,10 +184,8 @@ impl Unit {
 /// variable leaves the unit waiting on each operation's latency; more spill).
 const REGS: usize = 2;
 
-/// A call's batches as one pulp operation: `with_simd` is inlined into the function pulp
-/// compiles for the vector unit, and so is the kernel it calls (`#[inline(always)]`, as are
-/// pulp's operations).
-struct Kernel<'a, P> {
+/// A call's arguments, for the kernel of its plant's order and the PID's options.
+struct Args<'a, P> {
     lp: &'a ClosedLoop<P>,
     plant: &'a DiscretePlant,
     gains: &'a [Gains],
@@ -188,11 +196,37 @@ struct Kernel<'a, P> {
     out: &'a mut [f64],
 }
 
-impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
+/// A call's batches on a plant of order `N` with the PID's options fixed (one straight-line loop
+/// per combination, see [`PidLanes::step`]) as one pulp operation: `with_simd` is inlined into
+/// the function pulp compiles for the vector unit, and so is the kernel it calls
+/// (`#[inline(always)]`, as are pulp's operations). One combination a function keeps each
+/// function's stack frame small (all of them in one took more than a thread's stack in an
+/// unoptimised build).
+struct Kernel<'a, P, const N: usize, const LAST: bool, const MEAS: bool, const AW: u8>(Args<'a, P>);
+
+/// [`Kernel`] for the PID's options of `args`' loop, on `unit`; `false` if the machine lacks it.
+fn dispatch<const N: usize, const LAST: bool, P: Plant>(unit: Unit, args: Args<'_, P>) -> bool {
+    let o = args.lp.options();
+    match (o.derivative_on, o.anti_windup) {
+        (DerivativeOn::Error, AntiWindup::ClampOnly) => unit.run(Kernel::<P, N, LAST, false, 0>(args)),
+        (DerivativeOn::Error, AntiWindup::Conditional) => unit.run(Kernel::<P, N, LAST, false, 1>(args)),
+        (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => unit.run(Kernel::<P, N, LAST, false, 2>(args)),
+        (DerivativeOn::Measurement, AntiWindup::ClampOnly) => unit.run(Kernel::<P, N, LAST, true, 0>(args)),
+        (DerivativeOn::Measurement, AntiWindup::Conditional) => unit.run(Kernel::<P, N, LAST, true, 1>(args)),
+        (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
+            unit.run(Kernel::<P, N, LAST, true, 2>(args))
+        }
+    }
+    .is_some()
+}
+
+impl<P: Plant, const N: usize, const LAST: bool, const MEAS: bool, const AW: u8> pulp::WithSimd
+    for Kernel<'_, P, N, LAST, MEAS, AW>
+{
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) {
-        let Kernel { lp, plant, gains, bound, undecided, ring, out } = self;
+        let Args { lp, plant, gains, bound, undecided, ring, out } = self.0;
         // Lanes a batch: `REGS` registers of f64 (16 with AVX-512, 8 with AVX2, 4 with NEON, 2
         // on the scalar unit).
         let lanes = REGS * (core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>());
@@ -202,16 +236,7 @@ impl<P: Plant> pulp::WithSimd for Kernel<'_, P> {
         let ring = &mut ring[..plant.delay_samples() * lanes];
         for (g, o) in gains.chunks(lanes).zip(out.chunks_mut(lanes)) {
             let coefficients = Lanes::new(lp, g);
-            let ise = match (plant.order(), last_only(plant.c())) {
-                (0, _) => run::<S, 0, false, P>(simd, lp, plant, &coefficients, limit, ring),
-                (1, _) => run::<S, 1, false, P>(simd, lp, plant, &coefficients, limit, ring),
-                (2, false) => run::<S, 2, false, P>(simd, lp, plant, &coefficients, limit, ring),
-                (2, true) => run::<S, 2, true, P>(simd, lp, plant, &coefficients, limit, ring),
-                (3, false) => run::<S, 3, false, P>(simd, lp, plant, &coefficients, limit, ring),
-                (3, true) => run::<S, 3, true, P>(simd, lp, plant, &coefficients, limit, ring),
-                (_, false) => run::<S, 4, false, P>(simd, lp, plant, &coefficients, limit, ring),
-                (_, true) => run::<S, 4, true, P>(simd, lp, plant, &coefficients, limit, ring),
-            };
+            let ise = run::<S, N, LAST, MEAS, AW, P>(simd, lp, plant, &coefficients, limit, ring);
             let mut ise_lanes = [0.0; LANES];
             for (slot, v) in S::as_mut_simd_f64s(&mut ise_lanes).0.iter_mut().zip(ise.0) {
                 *slot = v;
@@ -360,46 +385,13 @@ impl Lanes {
     }
 }
 
-/// One batch of the loop on a plant of order `N`, with the PID's options fixed for the run (one
-/// straight-line loop per combination): each lane's ISE, which is only final where it is at
+/// One batch of the loop on a plant of order `N` for one combination of the PID's options (see
+/// [`PidLanes::step`]): the scalar loop's operations, lane by lane (`LAST`: only `C`'s last
+/// entry is not zero, see [`last_only`]); each lane's ISE, which is only final where it is at
 /// most `bound` (a lane past it is out, and the run ends early when every lane is; a NaN is past
 /// every bound).
 #[inline(always)]
-fn run<S: pulp::Simd, const N: usize, const LAST: bool, P: Plant>(
-    s: S,
-    lp: &ClosedLoop<P>,
-    plant: &DiscretePlant,
-    lanes: &Lanes,
-    bound: f64,
-    ring: &mut [f64],
-) -> V<S> {
-    let o = lp.options();
-    match (o.derivative_on, o.anti_windup) {
-        (DerivativeOn::Error, AntiWindup::ClampOnly) => {
-            run_with::<S, N, LAST, false, 0, P>(s, lp, plant, lanes, bound, ring)
-        }
-        (DerivativeOn::Error, AntiWindup::Conditional) => {
-            run_with::<S, N, LAST, false, 1, P>(s, lp, plant, lanes, bound, ring)
-        }
-        (DerivativeOn::Error, AntiWindup::BackCalculation { .. }) => {
-            run_with::<S, N, LAST, false, 2, P>(s, lp, plant, lanes, bound, ring)
-        }
-        (DerivativeOn::Measurement, AntiWindup::ClampOnly) => {
-            run_with::<S, N, LAST, true, 0, P>(s, lp, plant, lanes, bound, ring)
-        }
-        (DerivativeOn::Measurement, AntiWindup::Conditional) => {
-            run_with::<S, N, LAST, true, 1, P>(s, lp, plant, lanes, bound, ring)
-        }
-        (DerivativeOn::Measurement, AntiWindup::BackCalculation { .. }) => {
-            run_with::<S, N, LAST, true, 2, P>(s, lp, plant, lanes, bound, ring)
-        }
-    }
-}
-
-/// [`run`] for one combination of the PID's options (see [`PidLanes::step`]): the scalar loop's
-/// operations, lane by lane (`LAST`: only `C`'s last entry is not zero, see [`last_only`]).
-#[inline(always)]
-fn run_with<S: pulp::Simd, const N: usize, const LAST: bool, const MEAS: bool, const AW: u8, P: Plant>(
+fn run<S: pulp::Simd, const N: usize, const LAST: bool, const MEAS: bool, const AW: u8, P: Plant>(
     s: S,
     lp: &ClosedLoop<P>,
     plant: &DiscretePlant,
