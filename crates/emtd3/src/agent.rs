@@ -564,19 +564,19 @@ impl Emtd3 {
                 // ã = tanh(μ + σ ε) drawn with the reparameterisation trick (see `policy`).
                 actor_loss = Some(self.stochastic_actor_step(beta, update)?);
                 // Lines 23–24: θ_i' ← (1 − τ) θ_i' + τ θ_i at every step of the warm-up.
-                self.critics.polyak(tau)?;
+                self.polyak_critics(tau)?;
                 if self.cfg.algorithm.handoff() == HandOff::TrainDuringWarmup && t.is_multiple_of(self.cfg.policy_delay)
                 {
                     self.deterministic_actor_step(update)?;
-                    self.mu.target.polyak_from(&self.mu.net, tau)?;
+                    self.polyak_deterministic_actor(tau)?;
                 }
             }
             Phase::Deterministic if t.is_multiple_of(self.cfg.policy_delay) => {
                 // Lines 26–27: every d-th time-step, μ_φ2 by one gradient step on −1/|B| Σ Q_θ1(s, μ_φ2(s)).
                 actor_loss = Some(self.deterministic_actor_step(update)?);
                 // Lines 28–30: θ_i' ← (1 − τ) θ_i' + τ θ_i and φ2' ← (1 − τ) φ2' + τ φ2.
-                self.critics.polyak(tau)?;
-                self.mu.target.polyak_from(&self.mu.net, tau)?;
+                self.polyak_critics(tau)?;
+                self.polyak_deterministic_actor(tau)?;
             }
             Phase::Deterministic => {}
         }
@@ -588,6 +588,25 @@ impl Emtd3 {
             exploration_noise: (phase == Phase::Deterministic).then(|| self.exploration_noise(t)),
             q_mean: Some(q_mean),
         })
+    }
+
+    /// Lines 24 and 28: `θi' ← (1 − τ) θi' + τ θi`, where anything reads the critics' targets:
+    /// only the target `y` of lines 14–18 does, and with `γ = 0` it is the reward alone, so there
+    /// the targets are not averaged (they stay at line 2's copy; the trained networks and every
+    /// action are the same, bit for bit).
+    fn polyak_critics(&mut self, tau: f64) -> Result<()> {
+        if self.cfg.gamma == 0.0 { Ok(()) } else { self.critics.polyak(tau) }
+    }
+
+    /// Line 29: `φ2' ← (1 − τ) φ2' + τ φ2`, where anything reads `μ_φ2'`: line 18's target actions
+    /// (`γ > 0`) or the answer of [`DeterministicPolicy::Averaged`]. Otherwise skipped, as the
+    /// critics' targets are in [`Emtd3::polyak_critics`].
+    fn polyak_deterministic_actor(&mut self, tau: f64) -> Result<()> {
+        if self.cfg.gamma == 0.0 && self.cfg.deterministic_policy == DeterministicPolicy::Online {
+            Ok(())
+        } else {
+            Ok(self.mu.target.polyak_from(&self.mu.net, tau)?)
+        }
     }
 
     /// Line 16's `a' ~ π_φ1(·|s')` and `log π_φ1(a'|s')` for the batch's next states.
@@ -789,7 +808,10 @@ impl Agent for Emtd3 {
 pub struct NetworkState {
     /// The online network.
     pub network: MlpState,
-    /// Its Polyak target, for the networks that have one (`Q_θi'`, `μ_φ2'`).
+    /// Its Polyak target, for the networks that have one (`Q_θi'`, `μ_φ2'`). Where nothing reads a
+    /// target it is not averaged and stays the copy made at initialisation (and at an
+    /// inherit-mean hand-off): the critics' with `γ = 0`, `μ_φ2'` with `γ = 0` and
+    /// [`crate::DeterministicPolicy::Online`] (the tuned preset's settings).
     pub target: Option<MlpState>,
     /// Its Adam state.
     pub optimiser: Adam,

@@ -330,6 +330,39 @@ fn the_averaged_policy_answers_with_the_target_actor() {
 }
 
 #[test]
+fn targets_nothing_reads_are_not_averaged_and_change_no_result() {
+    let run = |gamma, policy, tau| {
+        let cfg = Emtd3Config { gamma, deterministic_policy: policy, tau, ..small(emtd3(6)) };
+        let mut agent = Emtd3::new(cfg, 3, 3, 3).unwrap();
+        let start = agent.checkpoint();
+        let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+        for _ in 0..16 {
+            push(&mut buf, &mut env, &mut agent, &mut obs);
+            agent.update(&buf).unwrap();
+        }
+        (start, agent.checkpoint(), agent.act_vec(&[0.1, -0.2, 0.3], ActMode::Deterministic).unwrap())
+    };
+    let target = |n: &NetworkState| n.target.clone().unwrap();
+    // γ = 0 with the online actor: no target is read, none is averaged, and τ changes nothing.
+    let (start, end, action) = run(0.0, DeterministicPolicy::Online, 0.006);
+    assert_eq!(target(&end.critic_1), target(&start.critic_1));
+    assert_eq!(target(&end.critic_2), target(&start.critic_2));
+    assert_eq!(target(&end.deterministic_actor), target(&start.deterministic_actor));
+    assert_ne!(end.critic_1.network, start.critic_1.network, "the critics did train");
+    let (_, other_tau, other_action) = run(0.0, DeterministicPolicy::Online, 1.0);
+    assert_eq!(other_action, action);
+    assert_eq!(other_tau.critic_1.network, end.critic_1.network);
+    // The averaged policy reads μ_φ2': it is averaged, the critics' targets still not.
+    let (start, end, _) = run(0.0, DeterministicPolicy::Averaged, 0.006);
+    assert_ne!(target(&end.deterministic_actor), target(&start.deterministic_actor));
+    assert_eq!(target(&end.critic_1), target(&start.critic_1));
+    // γ > 0 reads every target.
+    let (start, end, _) = run(0.99, DeterministicPolicy::Online, 0.006);
+    assert_ne!(target(&end.critic_1), target(&start.critic_1));
+    assert_ne!(target(&end.deterministic_actor), target(&start.deterministic_actor));
+}
+
+#[test]
 fn the_actor_learning_rate_follows_its_schedule() {
     let schedule = Schedule::Linear { start: 0.01, end: 0.001, steps: 100 };
     let cfg = Emtd3Config { actor_lr: schedule, ..small(emtd3(40)) };
