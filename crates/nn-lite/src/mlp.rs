@@ -197,6 +197,14 @@ impl Gradients {
     }
 }
 
+/// Which part of the first layer's `∂L/∂x` a backward pass computes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum InputGrad {
+    All,
+    Columns(core::ops::Range<usize>),
+    None,
+}
+
 /// Buffers of one forward/backward pass: pre-activations, activations, deltas. Sized on first
 /// use for a batch size and reused afterwards without allocating.
 #[derive(Debug, Clone, Default)]
@@ -358,7 +366,7 @@ impl Mlp {
         d_out: MatRef<'_, f64>,
         grads: Option<&mut Gradients>,
     ) -> Result<MatRef<'w, f64>> {
-        self.backward_impl(ws, d_out, grads, true)?;
+        self.backward_impl(ws, d_out, grads, InputGrad::All)?;
         let (batch, d0) = (ws.batch, self.input_dim());
         Ok(MatRef::from_row_major_slice(&ws.delta[..batch * d0], batch, d0))
     }
@@ -367,7 +375,48 @@ impl Mlp {
     /// product (one of the `3 L` matrix products), which a network's own update does not need.
     #[track_caller]
     pub fn backward_params(&self, ws: &mut Workspace, d_out: MatRef<'_, f64>, grads: &mut Gradients) -> Result<()> {
-        self.backward_impl(ws, d_out, Some(grads), false)
+        self.backward_impl(ws, d_out, Some(grads), InputGrad::None)
+    }
+
+    /// `∂L/∂x` of the input columns `columns` only (`B × columns.len()`), without parameter
+    /// gradients: a critic's `∂Q/∂a` for an actor's loss, the action's columns of its input
+    /// `[s | a]`. The first layer's product then covers those columns alone (at a critic's
+    /// `33 → 64` layer with three action columns, a tenth of it). The same values, bit for bit,
+    /// as those columns of [`Mlp::backward`]'s result.
+    ///
+    /// ```
+    /// use faer::MatRef;
+    /// use nn_lite::{MlpConfig, Workspace};
+    /// let net = MlpConfig::new(&[4, 8, 1]).build(0)?;
+    /// let x = [0.1, -0.2, 0.3, 0.4, 0.5, 0.6, -0.7, 0.8];
+    /// let ones = [1.0, 1.0];
+    /// let mut ws = Workspace::default();
+    /// net.forward(MatRef::from_row_major_slice(&x, 2, 4), &mut ws)?;
+    /// let all = net.backward(&mut ws, MatRef::from_row_major_slice(&ones, 2, 1), None)?.to_owned();
+    /// net.forward(MatRef::from_row_major_slice(&x, 2, 4), &mut ws)?;
+    /// let last_two = net.backward_input_columns(&mut ws, MatRef::from_row_major_slice(&ones, 2, 1), 2..4)?;
+    /// assert_eq!(last_two, all.subcols(2, 2));
+    /// assert!(net.backward_input_columns(&mut ws, MatRef::from_row_major_slice(&ones, 2, 1), 3..5).is_err());
+    /// # Ok::<(), nn_lite::NnError>(())
+    /// ```
+    #[track_caller]
+    pub fn backward_input_columns<'w>(
+        &self,
+        ws: &'w mut Workspace,
+        d_out: MatRef<'_, f64>,
+        columns: core::ops::Range<usize>,
+    ) -> Result<MatRef<'w, f64>> {
+        if columns.start > columns.end || columns.end > self.input_dim() {
+            return Err(NnError::InvalidConfig {
+                what: "input columns' end",
+                value: columns.end as f64,
+                expected: "at most the network's input width, and not before their start",
+            });
+        }
+        let width = columns.len();
+        self.backward_impl(ws, d_out, None, InputGrad::Columns(columns))?;
+        let batch = ws.batch;
+        Ok(MatRef::from_row_major_slice(&ws.delta[..batch * width], batch, width))
     }
 
     fn backward_impl(
@@ -375,7 +424,7 @@ impl Mlp {
         ws: &mut Workspace,
         d_out: MatRef<'_, f64>,
         mut grads: Option<&mut Gradients>,
-        input_grad: bool,
+        input_grad: InputGrad,
     ) -> Result<()> {
         if !ws.ready || ws.sizes != self.sizes {
             return Err(NnError::BadState {
@@ -407,7 +456,12 @@ impl Mlp {
                 let (gw, gb) = g.data[off..off + i * o + o].split_at_mut(i * o);
                 (MatMut::from_row_major_slice_mut(gw, o, i), gb)
             });
-            let dx = (l > 0 || input_grad)
+            // The first layer's `∂L/∂x`: all of it, some columns (`W`'s columns), or none.
+            let (w, i) = match (&input_grad, l) {
+                (InputGrad::Columns(c), 0) => (w.subcols(c.start, c.len()), c.len()),
+                _ => (w, i),
+            };
+            let dx = (l > 0 || input_grad != InputGrad::None)
                 .then(|| MatMut::from_row_major_slice_mut(&mut ws.delta_prev[..batch * i], batch, i));
             dense::backward(w, x_l, delta, g, dx);
             if l > 0 {

@@ -145,3 +145,41 @@ fn parameter_only_backward_gives_the_same_gradients() {
     net.backward_params(&mut ws, c.as_ref(), &mut params).unwrap();
     assert_eq!(full, params);
 }
+
+#[test]
+fn input_columns_backward_gives_those_columns_of_the_full_input_gradient_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    // A critic's shapes (the action's three columns of 33), and others: one column, all of
+    // them, none, the first; wide and narrow batches; the gradient of both kinds of output.
+    for (sizes, batch, act) in [
+        (vec![33, 64, 64, 1], 40, Activation::Tanh),
+        (vec![33, 64, 64, 1], 1, Activation::Relu),
+        (vec![7, 16, 2], 9, Activation::Relu),
+        (vec![5, 3], 4, Activation::Identity),
+    ] {
+        let net = MlpConfig::new(&sizes).hidden(act).build(3).unwrap();
+        let x = random(batch, sizes[0], &mut rng);
+        let d = random(batch, *sizes.last().unwrap(), &mut rng);
+        let mut ws = Workspace::default();
+        net.forward(x.as_ref(), &mut ws).unwrap();
+        let full = net.backward(&mut ws, d.as_ref(), None).unwrap().to_owned();
+        let n = sizes[0];
+        for cols in [n - 3..n, n - 1..n, 0..n, 2..2, 0..1] {
+            net.forward(x.as_ref(), &mut ws).unwrap();
+            let part = net.backward_input_columns(&mut ws, d.as_ref(), cols.clone()).unwrap();
+            assert_eq!((part.nrows(), part.ncols()), (batch, cols.len()));
+            for r in 0..batch {
+                for (j, c) in cols.clone().enumerate() {
+                    assert_eq!(
+                        part[(r, j)].to_bits(),
+                        full[(r, c)].to_bits(),
+                        "{sizes:?} b{batch} {cols:?} ({r}, {c})"
+                    );
+                }
+            }
+        }
+        net.forward(x.as_ref(), &mut ws).unwrap();
+        let err = net.backward_input_columns(&mut ws, d.as_ref(), n - 1..n + 1).unwrap_err();
+        assert!(matches!(err, NnError::InvalidConfig { what: "input columns' end", .. }), "{err}");
+    }
+}
