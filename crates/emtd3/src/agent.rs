@@ -93,7 +93,7 @@ impl Critic {
         Ok(())
     }
 
-    /// `Q_θi(s, a)` of the stacked rows into `self.q`, keeping the pass for [`Critic::input_grad`].
+    /// `Q_θi(s, a)` of the stacked rows into `self.q`, keeping the pass for [`Critic::action_grad`].
     fn values(&mut self, sa: MatRef<'_, f64>) -> Result<()> {
         let q = self.net.forward(sa, &mut self.ws)?;
         self.q.clear();
@@ -101,10 +101,12 @@ impl Critic {
         Ok(())
     }
 
-    /// `∂(Σ_b d_q[b] Q(row b))/∂[s | a]` of the last [`Critic::values`] pass.
-    fn input_grad(&mut self) -> Result<MatRef<'_, f64>> {
-        let b = self.d_q.len();
-        Ok(self.net.backward(&mut self.ws, MatRef::from_row_major_slice(&self.d_q, b, 1), None)?)
+    /// `∂(Σ_b d_q[b] Q(row b))/∂a` of the last [`Critic::values`] pass: the columns `od..` of
+    /// `[s | a]` (the state's are not computed).
+    fn action_grad(&mut self, od: usize) -> Result<MatRef<'_, f64>> {
+        let (b, width) = (self.d_q.len(), self.net.input_dim());
+        let d_q = MatRef::from_row_major_slice(&self.d_q, b, 1);
+        Ok(self.net.backward_input_columns(&mut self.ws, d_q, od..width)?)
     }
 
     /// The loss `1/|B| Σ (Q_θi(s, a) − y)²` and its gradient (into `self.grad`); `(loss, mean Q)`.
@@ -694,17 +696,17 @@ impl Emtd3 {
             c1.d_q[r] = if first { 1.0 } else { 0.0 };
             c2.d_q[r] = if first { 0.0 } else { 1.0 };
         }
-        let dq1 = c1.input_grad()?;
+        let dq1 = c1.action_grad(od)?;
         for r in 0..b {
             for i in 0..ad {
-                s.d_a[r * ad + i] = dq1[(r, od + i)];
+                s.d_a[r * ad + i] = dq1[(r, i)];
             }
         }
-        let dq2 = c2.input_grad()?;
+        let dq2 = c2.action_grad(od)?;
         for r in 0..b {
             for i in 0..ad {
                 // ∂J/∂ã = −(1/|B|) ∂ min_i Q_θi / ∂ã
-                s.d_a[r * ad + i] = -(s.d_a[r * ad + i] + dq2[(r, od + i)]) / b as f64;
+                s.d_a[r * ad + i] = -(s.d_a[r * ad + i] + dq2[(r, i)]) / b as f64;
             }
         }
         pi.d_out.resize(b * 2 * ad, 0.0);
@@ -756,12 +758,12 @@ impl Emtd3 {
         let loss = -c1.q.iter().sum::<f64>() / b as f64 + penalty;
         c1.d_q.clear();
         c1.d_q.resize(b, -1.0 / b as f64);
-        let dq = c1.input_grad()?;
+        let dq = c1.action_grad(od)?;
         for r in 0..b {
             for i in 0..ad {
                 // ∂J/∂z = (1 − a²) ∂J/∂a + 2λ h(z)/|B|
                 let (k, a) = (r * ad + i, s.actions[r * ad + i]);
-                s.d_a[k] = (1.0 - a * a) * dq[(r, od + i)] + 2.0 * lambda * hinge(mu.z[k]) / b as f64;
+                s.d_a[k] = (1.0 - a * a) * dq[(r, i)] + 2.0 * lambda * hinge(mu.z[k]) / b as f64;
             }
         }
         mu.grad.zero();
