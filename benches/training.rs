@@ -56,43 +56,78 @@ fn step(agent: &mut Emtd3, buf: &UniformReplay) -> rl_core::UpdateStats {
     black_box(agent.update(buf).unwrap())
 }
 
-/// Multiply-adds ×2 of one forward pass of an MLP with layer `sizes` on `batch` rows.
+/// The floating-point operations (a multiply-add is two) of a forward pass's products over an MLP
+/// with layer `sizes` on `batch` rows: `X Wᵀ`, layer by layer.
 fn forward_flops(sizes: &[usize], batch: usize) -> f64 {
     sizes.windows(2).map(|w| 2.0 * (batch * w[0] * w[1]) as f64).sum()
 }
 
-/// The update's arithmetic against the products' measured speed: one TD3 update with `γ = 0`
-/// (the tuned preset: no target networks) fits both critics (forward + backward, 3 passes each)
-/// and, every second step, the actor through critic 1 (actor and critic forward and backward).
+/// The same of a backward pass as `nn_lite::Mlp` runs it: `Δᵀ X` of every layer if `weights`, and
+/// `Δ W` of every layer but the first, whose `first_dx` input columns alone are computed.
+fn backward_flops(sizes: &[usize], batch: usize, weights: bool, first_dx: usize) -> f64 {
+    let mut flops = 0.0;
+    for (l, w) in sizes.windows(2).enumerate() {
+        let (i, o) = (w[0], w[1]);
+        let inputs = if l == 0 { first_dx } else { i };
+        flops += 2.0 * (batch * o * (if weights { i } else { 0 } + inputs)) as f64;
+    }
+    flops
+}
+
+/// The update's arithmetic against the layers' measured speed, for a TD3 update with `γ = 0` (the
+/// tuned preset: no target networks). Per update both critics fit (line 19: forward, and backward
+/// for the parameters only); every second update the actor steps (lines 26–27: the actor's
+/// forward, critic 1's forward, its `∂Q/∂a` — the action's columns only — and the actor's
+/// backward for its parameters). Adam's steps are timed apart: a square root and a division per
+/// parameter, work the products' rate does not measure.
 fn print_bound(hidden: usize, batch: usize) {
-    let (critic, actor) = (vec![33, hidden, hidden, 1], vec![30, hidden, hidden, 3]);
-    let (fc, fa) = (forward_flops(&critic, batch), forward_flops(&actor, batch));
-    let flops = 2.0 * 3.0 * fc + (3.0 * fc + 3.0 * fa) / 2.0;
-    // The products' speed at these shapes: forward + backward of a critic, timed.
+    let (obs, act) = (30, 3);
+    let critic = [obs + act, hidden, hidden, 1];
+    let actor = [obs, hidden, hidden, act];
+    let fit = forward_flops(&critic, batch) + backward_flops(&critic, batch, true, 0);
+    let actor_step = forward_flops(&actor, batch)
+        + forward_flops(&critic, batch)
+        + backward_flops(&critic, batch, false, act)
+        + backward_flops(&actor, batch, true, 0);
+    let flops = 2.0 * fit + actor_step / 2.0;
+    let best_of_five = |f: &mut dyn FnMut()| {
+        (0..200).for_each(|_| f());
+        (0..5)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                (0..2000).for_each(|_| f());
+                start.elapsed().as_secs_f64() / 2000.0
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    // The products' speed at these shapes: forward + backward of a critic (every product, the
+    // whole first layer's `∂L/∂x` included), timed; the best of five: the machine's rate, not its noise.
     let net = nn_lite::MlpConfig::new(&critic).build(0).unwrap();
-    let x = faer::Mat::from_fn(batch, 33, |i, j| ((i * 31 + j * 7) % 13) as f64 / 13.0 - 0.5);
+    let x = faer::Mat::from_fn(batch, obs + act, |i, j| ((i * 31 + j * 7) % 13) as f64 / 13.0 - 0.5);
     let d = faer::Mat::from_fn(batch, 1, |i, _| (i % 5) as f64 * 0.01);
     let (mut ws, mut grads) = (nn_lite::Workspace::default(), net.zero_grad());
-    let mut pass = || {
+    let pass = best_of_five(&mut || {
         net.forward(x.as_ref(), &mut ws).unwrap();
         net.backward(&mut ws, d.as_ref(), Some(&mut grads)).unwrap();
-    };
-    (0..200).for_each(|_| pass());
-    // The best of five timings of 2000 passes: the machine's rate, not its noise.
-    let n = 2000;
-    let seconds = (0..5)
-        .map(|_| {
-            let start = std::time::Instant::now();
-            (0..n).for_each(|_| pass());
-            start.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min);
-    let rate = 3.0 * fc * n as f64 / seconds;
+    });
+    let rate = (forward_flops(&critic, batch) + backward_flops(&critic, batch, true, obs + act)) / pass;
+    // Adam: both critics every update, the actor every second one.
+    let mut params = net.params().to_vec();
+    let g: Vec<f64> = (0..params.len()).map(|i| ((i % 7) as f64 - 3.0) * 1e-3).collect();
+    let mut adam = nn_lite::Adam::new(nn_lite::AdamConfig::new(1e-3), params.len()).unwrap();
+    let adam_step = best_of_five(&mut || adam.step(&mut params, &g).unwrap());
+    let actor_params = nn_lite::MlpConfig::new(&actor).build(0).unwrap().num_params();
+    let stepped = 2.0 * net.num_params() as f64 + actor_params as f64 / 2.0;
+    let adam_time = adam_step / net.num_params() as f64 * stepped;
+    let products = flops / rate;
     eprintln!(
-        "bound: td3_h{hidden}_b{batch} is {:.2} MFLOP an update; the layers run at {:.1} GFLOP/s here, so at least {:.0} µs",
+        "bound: td3_h{hidden}_b{batch} is {:.2} MFLOP of products an update; the layers run at {:.1} GFLOP/s here, \
+         so at least {:.0} µs; with its Adam steps ({stepped:.0} parameters, {:.1} ns each) at least {:.0} µs",
         flops / 1e6,
         rate / 1e9,
-        flops / rate * 1e6
+        products * 1e6,
+        adam_step / net.num_params() as f64 * 1e9,
+        (products + adam_time) * 1e6
     );
 }
 
