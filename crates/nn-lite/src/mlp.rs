@@ -356,9 +356,9 @@ impl Mlp {
 
     /// Backward pass for the last [`Mlp::forward`] in `ws`, given `∂L/∂y` (`B × out`).
     ///
-    /// Accumulates parameter gradients into `grads` (pass `None` when only `∂L/∂x` is wanted,
-    /// e.g. a critic's `∂Q/∂a` for the actor's loss; that skips the weight products) and returns
-    /// `∂L/∂x` (`B × in`).
+    /// Accumulates parameter gradients into `grads` (pass `None` when only `∂L/∂x` is wanted;
+    /// that skips the weight products) and returns `∂L/∂x` (`B × in`). For some input columns
+    /// only — a critic's `∂Q/∂a` for the actor's loss — see [`Mlp::backward_input_columns`].
     #[track_caller]
     pub fn backward<'w>(
         &self,
@@ -406,11 +406,18 @@ impl Mlp {
         d_out: MatRef<'_, f64>,
         columns: core::ops::Range<usize>,
     ) -> Result<MatRef<'w, f64>> {
-        if columns.start > columns.end || columns.end > self.input_dim() {
+        if columns.start > columns.end {
+            return Err(NnError::InvalidConfig {
+                what: "input columns' start",
+                value: columns.start as f64,
+                expected: "at most their end",
+            });
+        }
+        if columns.end > self.input_dim() {
             return Err(NnError::InvalidConfig {
                 what: "input columns' end",
                 value: columns.end as f64,
-                expected: "at most the network's input width, and not before their start",
+                expected: "at most the network's input width",
             });
         }
         let width = columns.len();
@@ -457,13 +464,13 @@ impl Mlp {
                 (MatMut::from_row_major_slice_mut(gw, o, i), gb)
             });
             // The first layer's `∂L/∂x`: all of it, some columns (`W`'s columns), or none.
-            let (w, i) = match (&input_grad, l) {
+            let (w_dx, dx_cols) = match (&input_grad, l) {
                 (InputGrad::Columns(c), 0) => (w.subcols(c.start, c.len()), c.len()),
                 _ => (w, i),
             };
             let dx = (l > 0 || input_grad != InputGrad::None)
-                .then(|| MatMut::from_row_major_slice_mut(&mut ws.delta_prev[..batch * i], batch, i));
-            dense::backward(w, x_l, delta, g, dx);
+                .then(|| MatMut::from_row_major_slice_mut(&mut ws.delta_prev[..batch * dx_cols], batch, dx_cols));
+            dense::backward(w_dx, x_l, delta, g, dx);
             if l > 0 {
                 // Δ_{l−1} = (Δ_l W_l) ⊙ σ'(z_{l−1})
                 self.activation(l - 1).backward_slice(&ws.z[l - 1], &ws.a[l - 1], &mut ws.delta_prev[..batch * i]);

@@ -181,5 +181,9 @@ fn input_columns_backward_gives_those_columns_of_the_full_input_gradient_bit_for
         net.forward(x.as_ref(), &mut ws).unwrap();
         let err = net.backward_input_columns(&mut ws, d.as_ref(), n - 1..n + 1).unwrap_err();
         assert!(matches!(err, NnError::InvalidConfig { what: "input columns' end", .. }), "{err}");
+        #[allow(clippy::reversed_empty_ranges)]
+        let reversed = 3..2;
+        let err = net.backward_input_columns(&mut ws, d.as_ref(), reversed).unwrap_err();
+        assert!(matches!(err, NnError::InvalidConfig { what: "input columns' start", .. }), "{err}");
     }
 }
