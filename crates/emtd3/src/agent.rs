@@ -842,7 +842,10 @@ pub struct NetworkState {
 pub struct Emtd3State {
     /// Format version ([`Emtd3State::VERSION`]).
     pub version: u32,
-    /// Hyperparameters; a checkpoint restores only into an agent built with the same ones.
+    /// Hyperparameters; a checkpoint restores only into an agent built with the same ones. To
+    /// resume with another `γ` or deterministic policy, first copy each [`NetworkState::network`]
+    /// into its `target`: the targets a configuration does not read are not averaged, and stay
+    /// at their initial copy.
     pub config: Emtd3Config,
     /// Observation length.
     pub observation_dim: usize,

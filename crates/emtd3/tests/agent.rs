@@ -329,37 +329,87 @@ fn the_averaged_policy_answers_with_the_target_actor() {
     assert_eq!(run(DeterministicPolicy::Online, 1.0), run(DeterministicPolicy::Averaged, 1.0));
 }
 
+/// `(checkpoint at the start, checkpoint after 16 interactions)` of a small EMTD3 agent.
+fn trained_states(gamma: f64, policy: DeterministicPolicy) -> (Emtd3State, Emtd3State) {
+    let cfg = Emtd3Config { gamma, deterministic_policy: policy, ..small(emtd3(6)) };
+    let mut agent = Emtd3::new(cfg, 3, 3, 3).unwrap();
+    let start = agent.checkpoint();
+    let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+    for _ in 0..16 {
+        push(&mut buf, &mut env, &mut agent, &mut obs);
+        agent.update(&buf).unwrap();
+    }
+    (start, agent.checkpoint())
+}
+
 #[test]
-fn targets_nothing_reads_are_not_averaged_and_change_no_result() {
-    let run = |gamma, policy, tau| {
-        let cfg = Emtd3Config { gamma, deterministic_policy: policy, tau, ..small(emtd3(6)) };
-        let mut agent = Emtd3::new(cfg, 3, 3, 3).unwrap();
-        let start = agent.checkpoint();
-        let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
-        for _ in 0..16 {
-            push(&mut buf, &mut env, &mut agent, &mut obs);
-            agent.update(&buf).unwrap();
-        }
-        (start, agent.checkpoint(), agent.act_vec(&[0.1, -0.2, 0.3], ActMode::Deterministic).unwrap())
-    };
+fn targets_nothing_reads_are_not_averaged() {
     let target = |n: &NetworkState| n.target.clone().unwrap();
-    // γ = 0 with the online actor: no target is read, none is averaged, and τ changes nothing.
-    let (start, end, action) = run(0.0, DeterministicPolicy::Online, 0.006);
+    // γ = 0 with the online actor: no target is read, none is averaged.
+    let (start, end) = trained_states(0.0, DeterministicPolicy::Online);
     assert_eq!(target(&end.critic_1), target(&start.critic_1));
     assert_eq!(target(&end.critic_2), target(&start.critic_2));
     assert_eq!(target(&end.deterministic_actor), target(&start.deterministic_actor));
     assert_ne!(end.critic_1.network, start.critic_1.network, "the critics did train");
-    let (_, other_tau, other_action) = run(0.0, DeterministicPolicy::Online, 1.0);
-    assert_eq!(other_action, action);
-    assert_eq!(other_tau.critic_1.network, end.critic_1.network);
+    assert_ne!(end.deterministic_actor.network, start.deterministic_actor.network, "and the actor");
     // The averaged policy reads μ_φ2': it is averaged, the critics' targets still not.
-    let (start, end, _) = run(0.0, DeterministicPolicy::Averaged, 0.006);
+    let (start, end) = trained_states(0.0, DeterministicPolicy::Averaged);
     assert_ne!(target(&end.deterministic_actor), target(&start.deterministic_actor));
     assert_eq!(target(&end.critic_1), target(&start.critic_1));
     // γ > 0 reads every target.
-    let (start, end, _) = run(0.99, DeterministicPolicy::Online, 0.006);
+    let (start, end) = trained_states(0.99, DeterministicPolicy::Online);
     assert_ne!(target(&end.critic_1), target(&start.critic_1));
     assert_ne!(target(&end.deterministic_actor), target(&start.deterministic_actor));
+}
+
+#[test]
+fn at_gamma_zero_the_targets_change_no_result() {
+    // Two copies of one agent, one with every target network replaced by another network, train
+    // on: with γ = 0 and the online actor nothing reads a target, so they stay equal bit for bit.
+    for handoff in [HandOff::Fresh, HandOff::TrainDuringWarmup, HandOff::InheritMean] {
+        let cfg = Emtd3Config {
+            gamma: 0.0,
+            deterministic_policy: DeterministicPolicy::Online,
+            policy_delay: 2,
+            ..small(Algorithm::Emtd3 { warmup: 6, handoff })
+        };
+        let mut agent = Emtd3::new(cfg.clone(), 3, 3, 3).unwrap();
+        let (mut env, mut buf, mut obs) = (bandit(), UniformReplay::new(100, 3, 3).unwrap(), vec![0.0; 3]);
+        for _ in 0..3 {
+            push(&mut buf, &mut env, &mut agent, &mut obs);
+            agent.update(&buf).unwrap();
+        }
+        let mut state = agent.checkpoint();
+        let other = Emtd3::new(cfg.clone(), 3, 3, 99).unwrap().checkpoint();
+        for (mine, theirs) in [
+            (&mut state.critic_1, &other.critic_1),
+            (&mut state.critic_2, &other.critic_2),
+            (&mut state.deterministic_actor, &other.deterministic_actor),
+        ] {
+            assert_ne!(mine.target, theirs.target);
+            mine.target = theirs.target.clone();
+        }
+        let mut twin = Emtd3::new(cfg, 3, 3, 3).unwrap();
+        twin.restore(state).unwrap();
+        let (mut env2, mut buf2, mut obs2) = (env.clone(), buf.clone(), obs.clone());
+        for _ in 0..15 {
+            push(&mut buf, &mut env, &mut agent, &mut obs);
+            agent.update(&buf).unwrap();
+            push(&mut buf2, &mut env2, &mut twin, &mut obs2);
+            twin.update(&buf2).unwrap();
+        }
+        assert_eq!(agent.phase(), Phase::Deterministic);
+        let (a, b) = (agent.checkpoint(), twin.checkpoint());
+        assert_eq!(a.critic_1.network, b.critic_1.network, "{handoff:?}");
+        assert_eq!(a.critic_2.network, b.critic_2.network, "{handoff:?}");
+        assert_eq!(a.stochastic_actor.network, b.stochastic_actor.network, "{handoff:?}");
+        assert_eq!(a.deterministic_actor.network, b.deterministic_actor.network, "{handoff:?}");
+        let observation = [0.1, -0.2, 0.3];
+        assert_eq!(
+            agent.act_vec(&observation, ActMode::Deterministic).unwrap(),
+            twin.act_vec(&observation, ActMode::Deterministic).unwrap()
+        );
+    }
 }
 
 #[test]
