@@ -6,7 +6,7 @@ The reference for `closed_loop/batch_1024` in docs/PERFORMANCE.md. Not part of t
 
 Two versions of the same loop: `plain` as one would first write it (a temporary array per
 operation, `Ad @ x` for the plant), and `in_place` with every operation writing into a
-preallocated array (numpy's `out=`), which is numpy at its best. Per-run times depend on the
+preallocated array (numpy's `out=`), numpy without temporaries. Per-run times depend on the
 number of candidates: below a few thousand the per-operation overhead dominates, above a few
 tens of thousands the arrays leave the caches; the best is in between.
 """
