@@ -382,7 +382,9 @@ impl Mlp {
     /// gradients: a critic's `∂Q/∂a` for an actor's loss, the action's columns of its input
     /// `[s | a]`. The first layer's product then covers those columns alone (at a critic's
     /// `33 → 64` layer with three action columns, a tenth of it). The same values, bit for bit,
-    /// as those columns of [`Mlp::backward`]'s result.
+    /// as those columns of [`Mlp::backward`]'s result: faer sums each entry of a product along
+    /// the inner dimension in one order whatever the number of columns (tested at the agents'
+    /// shapes).
     ///
     /// ```
     /// use faer::MatRef;
