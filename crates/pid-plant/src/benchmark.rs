@@ -13,7 +13,7 @@
 //! - the PID of the crate's defaults (integral in seconds, derivative on the error, clamp-only
 //!   anti-windup).
 
-use crate::closed_loop::{ClosedLoop, Profile};
+use crate::closed_loop::{ClosedLoop, MAX_HORIZON, Profile};
 use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
 use crate::error::{PlantError, Result};
 use crate::gain_box::GainBox;
@@ -113,6 +113,45 @@ pub fn residence_time(tf: &TransferFunction) -> f64 {
     ratio(den) - ratio(num) + tf.dead_time()
 }
 
+/// The loop rule's sampling of `tf` (see the module docs): `Δt = T/40`, shortened so that the
+/// dead time is a whole number of samples, and `20 T/Δt` samples (twenty residence times).
+///
+/// Errors ([`PlantError::InvalidParameter`]) when `T` is not finite and above 0 (a plant whose
+/// zeros lead more than its lags and delay lag), and ([`PlantError::TooLarge`]) when the run
+/// would be longer than [`MAX_HORIZON`] samples (a dead time far below `T/40`).
+///
+/// ```
+/// use pid_plant::{TransferFunction, benchmark::sampling};
+/// // The paper's plant: T = 10 + 10 s, so Δt = 0.5 s and 800 samples (400 s).
+/// let paper = TransferFunction::new(&[0.3], &[25.0, 10.0, 1.0])?.with_dead_time(10.0)?;
+/// assert_eq!(sampling(&paper)?, (0.5, 800));
+/// // A dead time of 0.3 s and T = 2.3 s: Δt = 0.3/6 = 0.05 s (T/40 = 0.0575, shortened).
+/// let tf = TransferFunction::new(&[1.0], &[2.0, 1.0])?.with_dead_time(0.3)?;
+/// let (dt, horizon) = sampling(&tf)?;
+/// assert_eq!(((0.3 / dt).round(), horizon), (6.0, 920));
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
+    let t = residence_time(tf);
+    if !(t.is_finite() && t > 0.0) {
+        return Err(PlantError::InvalidParameter {
+            name: "average residence time",
+            value: t,
+            expected: "finite and > 0 (lags and delay outweighing the zeros' leads)",
+        });
+    }
+    let theta = tf.dead_time();
+    let mut dt = t / 40.0;
+    if theta > 0.0 {
+        dt = theta / (theta / dt).ceil().max(1.0);
+    }
+    let horizon = (20.0 * t / dt).round();
+    if horizon > MAX_HORIZON as f64 {
+        return Err(PlantError::TooLarge { what: "horizon (samples)", value: horizon, max: MAX_HORIZON });
+    }
+    Ok((dt, horizon as usize))
+}
+
 impl BenchmarkPlant {
     /// The plant's loop and gain box by the module's rule.
     ///
@@ -132,12 +171,7 @@ impl BenchmarkPlant {
             crate::tuning::Fopdt::half_rule(&self.plant)?.theta
         }
         .max(t / 100.0);
-        let theta = self.plant.dead_time();
-        let mut dt = t / 40.0;
-        if theta > 0.0 {
-            dt = theta / (theta / dt).ceil().max(1.0);
-        }
-        let horizon = (20.0 * t / dt).round() as usize;
+        let (dt, horizon) = sampling(&self.plant)?;
         let (u1, kp_max) = if r.integrating {
             (1.0 / (r.gain * t), 4.0 / (r.gain * theta_e))
         } else {

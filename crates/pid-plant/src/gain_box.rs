@@ -6,7 +6,9 @@ use crate::error::{PlantError, Result};
 use crate::gains::Gains;
 
 /// The default floor applied to `τI` (seconds): a box whose `τI` range starts at 0 would otherwise
-/// ask for a controller that divides by zero.
+/// ask for a controller that divides by zero. A box whose `τI` range ends below a hundred times
+/// this gets a hundredth of its `τI` maximum instead, so that the floor stays inside the box
+/// (see [`GainBox::new`]).
 pub const DEFAULT_TI_FLOOR: f64 = 0.01;
 
 /// A box over the ideal-form gains `[Kp, τI, τD]` (τI and τD in seconds): the search space of every
@@ -38,30 +40,41 @@ pub struct GainBox {
 struct GainBoxRepr {
     low: [f64; 3],
     high: [f64; 3],
-    #[serde(default = "default_floor")]
-    ti_floor: f64,
-}
-
-fn default_floor() -> f64 {
-    DEFAULT_TI_FLOOR
+    /// Absent: [`GainBox::new`]'s floor.
+    #[serde(default)]
+    ti_floor: Option<f64>,
 }
 
 impl TryFrom<GainBoxRepr> for GainBox {
     type Error = PlantError;
     fn try_from(r: GainBoxRepr) -> Result<Self> {
-        GainBox::new(r.low, r.high)?.with_ti_floor(r.ti_floor)
+        let b = GainBox::new(r.low, r.high)?;
+        match r.ti_floor {
+            Some(floor) => b.with_ti_floor(floor),
+            None => Ok(b),
+        }
     }
 }
 
 impl From<GainBox> for GainBoxRepr {
     fn from(b: GainBox) -> Self {
-        GainBoxRepr { low: b.lo, high: b.hi, ti_floor: b.ti_floor }
+        GainBoxRepr { low: b.lo, high: b.hi, ti_floor: Some(b.ti_floor) }
     }
 }
 
 impl GainBox {
     /// A box with finite `0 ≤ low[i] ≤ high[i]` (gains are non-negative: a direct-acting loop)
-    /// and the τI floor [`DEFAULT_TI_FLOOR`].
+    /// and the τI floor [`DEFAULT_TI_FLOOR`], or a hundredth of the `τI` maximum where that is
+    /// lower (a box for a fast plant, `τI ≤ 0.5 s`, keeps its points' `τI` in the box).
+    ///
+    /// ```
+    /// use pid_plant::GainBox;
+    /// assert_eq!(GainBox::new([0.0; 3], [15.0, 15.0, 10.0])?.ti_floor(), 0.01);
+    /// let fast = GainBox::new([0.0; 3], [2.0, 0.002, 0.001])?;
+    /// assert_eq!(fast.ti_floor(), 0.002 / 100.0);
+    /// assert!(fast.contains(fast.gains([1.0, 0.0, 0.0])?.to_array()));
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
     pub fn new(low: [f64; 3], high: [f64; 3]) -> Result<Self> {
         let (lo, hi) = (low, high);
         for dim in 0..3 {
@@ -69,7 +82,8 @@ impl GainBox {
                 return Err(PlantError::InvalidGainBox { dim, lo: lo[dim], hi: hi[dim] });
             }
         }
-        Self { lo, hi, ti_floor: DEFAULT_TI_FLOOR }.checked()
+        let ti_floor = if hi[1] > 0.0 { DEFAULT_TI_FLOOR.min(hi[1] / 100.0) } else { DEFAULT_TI_FLOOR };
+        Self { lo, hi, ti_floor }.checked()
     }
 
     /// Every point of the box must be a controller: its largest derived gains, `Kp_max τD_max`
@@ -87,13 +101,21 @@ impl GainBox {
         Ok(self)
     }
 
-    /// The same box with another τI floor (finite, `> 0`, seconds).
+    /// The same box with another τI floor (finite, `> 0`, seconds, and at most the box's `τI`
+    /// maximum where that is above 0, so that the box's points stay in the box).
     pub fn with_ti_floor(mut self, floor: f64) -> Result<Self> {
         if !(floor.is_finite() && floor > 0.0) {
             return Err(PlantError::InvalidParameter {
                 name: "ti_floor",
                 value: floor,
                 expected: "a finite floor > 0",
+            });
+        }
+        if self.hi[1] > 0.0 && floor > self.hi[1] {
+            return Err(PlantError::InvalidParameter {
+                name: "ti_floor",
+                value: floor,
+                expected: "a floor at most the box's τI maximum",
             });
         }
         self.ti_floor = floor;

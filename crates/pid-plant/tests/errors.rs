@@ -109,6 +109,44 @@ fn loop_and_box_errors() {
 }
 
 #[test]
+fn a_box_keeps_its_tau_i_floor_inside_it() {
+    // A fast plant's box: τI ≤ 2 ms. The fixed 0.01 s floor once put every τI = 0 point at
+    // 0.01 s, outside the box.
+    let fast = GainBox::new([0.0; 3], [2.0, 0.002, 0.001]).unwrap();
+    assert_eq!(fast.ti_floor(), 0.002 / 100.0);
+    assert!(matches!(fast.with_ti_floor(0.01), Err(PlantError::InvalidParameter { name: "ti_floor", .. })));
+    assert!(fast.with_ti_floor(0.002).is_ok(), "a floor at the τI maximum is inside the box");
+    // Deserialised without a floor: the constructor's; with one above the τI maximum: refused.
+    let b: GainBox = serde_json::from_str(r#"{"low": [0, 0, 0], "high": [2, 0.002, 0.001]}"#).unwrap();
+    assert_eq!(b, fast);
+    let e = serde_json::from_str::<GainBox>(r#"{"low": [0, 0, 0], "high": [2, 0.002, 0.001], "ti_floor": 0.01}"#);
+    assert!(e.unwrap_err().to_string().contains("τI maximum"));
+    // The paper's boxes keep the 0.01 s floor (their published results do not move).
+    assert_eq!(paper::case_i_box().ti_floor(), DEFAULT_TI_FLOOR);
+    assert_eq!(paper::case_ii_box().ti_floor(), DEFAULT_TI_FLOOR);
+    let round_trip: GainBox = serde_json::from_str(&serde_json::to_string(&fast).unwrap()).unwrap();
+    assert_eq!(round_trip, fast);
+}
+
+#[test]
+fn the_loop_rules_sampling_refuses_what_it_cannot_sample() {
+    use pid_plant::benchmark::sampling;
+    // A zero leading more than the lag lags: T = 1 − 10 < 0.
+    let lead = TransferFunction::new(&[10.0, 1.0], &[1.0, 1.0]).unwrap();
+    assert!(matches!(sampling(&lead), Err(PlantError::InvalidParameter { name: "average residence time", .. })));
+    // A dead time far below T/40 is a sample of its own: 20 T/θ samples, too many.
+    let tiny = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap().with_dead_time(1e-9).unwrap();
+    assert!(matches!(sampling(&tiny), Err(PlantError::TooLarge { what: "horizon (samples)", .. })));
+    // Every plant of the batch is sampled by it, and its loop keeps that sampling.
+    for p in benchmark::batch().unwrap() {
+        let (dt, horizon) = sampling(&p.plant).unwrap();
+        let (lp, _) = p.setup().unwrap();
+        assert_eq!((lp.dt().to_bits(), lp.horizon()), (dt.to_bits(), horizon), "{}", p.name);
+        assert!((horizon as f64 * dt / benchmark::residence_time(&p.plant) - 20.0).abs() < 1e-9, "{}", p.name);
+    }
+}
+
+#[test]
 fn an_unstable_loop_reports_divergence_not_nan() {
     // 1/(s − 0.5): open-loop unstable; with zero gain nothing holds it, and the initial
     // condition is zero, so give it a kick through an input disturbance.

@@ -86,6 +86,17 @@ proptest! {
     }
 
     #[test]
+    fn any_box_turns_any_finite_point_into_gains_inside_it(
+        decades in proptest::array::uniform3(-6.0f64..2.0), p in proptest::array::uniform3(-1e3f64..1e3),
+    ) {
+        // With the default floor too: a box whose τI range ends below it (a quarter of the
+        // cases: 10⁻⁶ to 10⁻² s) keeps its points in it.
+        let hi = decades.map(|d| 10f64.powf(d));
+        let b = GainBox::new([0.0; 3], hi).unwrap();
+        prop_assert!(b.contains(b.gains(p).unwrap().to_array()), "{:?} from {:?} in {:?}", b.gains(p), p, hi);
+    }
+
+    #[test]
     fn the_box_turns_any_finite_point_into_gains_inside_it(p in proptest::array::uniform3(-1e3f64..1e3), floor in 1e-3f64..1.0) {
         let b = paper::case_i_box().with_ti_floor(floor).unwrap();
         let g = b.gains(p).unwrap();
