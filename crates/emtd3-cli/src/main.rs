@@ -35,17 +35,30 @@ use pid_plant::identify::{Fit, Model, StepResponse, identify, model_for_rule};
 use pid_plant::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
 use pid_plant::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
 use pid_plant::{
-    AutotuneOptions, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, Grid, Metrics,
-    OptimumSearch, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction, autotune,
-    benchmark::residence_time, best_of, find_optimum, search_loop,
+    AutotuneOptions, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, Grid, MAX_HORIZON,
+    Metrics, OptimumSearch, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction, autotune,
+    benchmark::residence_time, benchmark::sampling, best_of, find_optimum, search_loop,
 };
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
 
 /// A PID tuner for any plant: classical rules, the ISE optimum, bump-test identification,
 /// autotune, and EMTD3 (entropy-maximising TD3). Gains are ideal form; τI, τD in seconds.
+///
+/// The controller simulated is u_n = Kp (e_n + Σ_{k≤n} e_k Δt/τI + τD (e_n − e_{n−1})/Δt),
+/// e = r − y, e_{−1} = 0, the output clamped to [--u-min, --u-max] while the sum keeps
+/// integrating (no other anti-windup): derivative on the error (a kick at t = 0), unfiltered.
+/// A controller with a derivative filter, derivative on the measurement or conditional
+/// integration responds differently to the same gains. The loop starts at rest with a setpoint
+/// step at t = 0. ISE and IAE are sums over the samples (Σ e², Σ |e|;
+/// times Δt they are the integrals), ITAE is Σ t|e| with t in seconds.
+///
+/// Without --dt and --samples the loop samples at T/40 for twenty residence times T (T: the
+/// sum of the plant's lags and dead time less its zeros' leads), the rule of the benchmark
+/// batch; give both for your controller's sampling. The plant must be direct-acting (positive
+/// gain); for a reverse-acting one tune −G and run the controller reverse-acting.
 #[derive(Parser)]
-#[command(name = "emtd3", version, about, long_about = None)]
+#[command(name = "emtd3", version, about)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -54,8 +67,9 @@ struct Cli {
 /// The plant and the loop, shared by every command.
 #[derive(Args, Clone)]
 struct LoopArgs {
-    /// The plant as "NUM/DEN", polynomials in s: "0.3/(25s^2+10s+1)", "(1-0.5s)/(s+1)^3".
-    #[arg(long, value_name = "NUM/DEN")]
+    /// The plant as "NUM/DEN", polynomials in s: "0.3/(25s^2+10s+1)", "(1-0.5s)/(s+1)^3"
+    /// (dead time apart, with --delay). A negative gain is a reverse-acting loop: see --help.
+    #[arg(long, value_name = "NUM/DEN", allow_hyphen_values = true)]
     tf: Option<String>,
     /// Numerator coefficients, highest power first (with --den instead of --tf).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "C,C,...")]
@@ -63,21 +77,26 @@ struct LoopArgs {
     /// Denominator coefficients, highest power first.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "C,C,...")]
     den: Option<Vec<f64>>,
-    /// Dead time in seconds (a whole number of sampling intervals).
-    #[arg(long, default_value_t = 0.0, value_name = "SECONDS", allow_hyphen_values = true)]
-    delay: f64,
-    /// A recorded bump test, CSV with columns t,u,y (a header row is skipped).
+    /// Dead time in seconds (a whole number of sampling intervals) [default: 0].
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
+    delay: Option<f64>,
+    /// A recorded bump test: CSV with columns t,u,y (t in seconds, evenly spaced; u steps once
+    /// and then stays constant; a header row is skipped). The loop then works in deviations
+    /// from the record's starting point: --setpoint, --u-min and --u-max are changes from the
+    /// y and u before the step.
     #[arg(long, value_name = "FILE.csv")]
     step_data: Option<PathBuf>,
-    /// Sampling interval in seconds [default: 1, or the bump test's with --step-data].
-    #[arg(long)]
+    /// Sampling interval in seconds [default: the bump test's with --step-data, else T/40,
+    /// shortened so that the dead time is a whole number of samples; T is the plant's average
+    /// residence time].
+    #[arg(long, allow_negative_numbers = true)]
     dt: Option<f64>,
-    /// Closed-loop run length in samples.
-    #[arg(long, default_value_t = 200)]
-    samples: usize,
-    /// Setpoint step (from rest).
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    setpoint: f64,
+    /// Closed-loop run length in samples [default: 20 T / Δt, twenty residence times].
+    #[arg(long, allow_negative_numbers = true)]
+    samples: Option<usize>,
+    /// Setpoint step from rest [default: 1].
+    #[arg(long, allow_hyphen_values = true)]
+    setpoint: Option<f64>,
     /// Lower actuator limit (default: −10 × the steady input the setpoint needs).
     #[arg(long, allow_hyphen_values = true)]
     u_min: Option<f64>,
@@ -87,7 +106,7 @@ struct LoopArgs {
     /// Gain box "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default: Kp ≤ 4T/(K θe),
     /// τI ≤ 2T, τD ≤ T, with T the plant's average residence time, K its gain (K'T if
     /// integrating) and θe its half-rule delay, at least Δt].
-    #[arg(long = "box", value_name = "BOX")]
+    #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
     gain_box: Option<String>,
     /// Print one JSON object instead of a table.
     #[arg(long, global = true)]
@@ -123,10 +142,10 @@ struct RelayArgs {
     #[arg(long, value_name = "H", allow_hyphen_values = true)]
     hysteresis: Option<f64>,
     /// Steady relay cycles to measure [default: 4].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     cycles: Option<usize>,
     /// The relay test's time limit in samples [default: 20 × --samples].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     relay_max_samples: Option<usize>,
 }
 
@@ -180,7 +199,7 @@ enum Command {
         #[command(flatten)]
         lp: LoopArgs,
         /// Grid points (spread over the box), before the Nelder–Mead polish.
-        #[arg(long, default_value_t = 1_000_000)]
+        #[arg(long, default_value_t = 1_000_000, allow_negative_numbers = true)]
         grid_points: usize,
     },
     /// The reduced model and every classical rule that applies, with its ISE.
@@ -207,7 +226,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Method::Autotune)]
         method: Method,
         /// Closed-loop runs (after autotune's bump or relay test).
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
         budget: u64,
         /// What autotune identifies the plant from.
         #[arg(long, value_enum, default_value_t = StartWith::Bump)]
@@ -215,7 +234,7 @@ enum Command {
         #[command(flatten)]
         relay_args: RelayArgs,
         /// Seed (RL methods and random search).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
         seed: u64,
     },
     /// The step response of given gains.
@@ -237,7 +256,12 @@ impl<E: std::error::Error> From<E> for Failure {
 }
 
 fn fail<T>(flag: &str, value: impl std::fmt::Display, why: impl std::fmt::Display) -> Result<T, Failure> {
-    Err(Failure(format!("{flag} {value}: {why}")))
+    let value = value.to_string();
+    if value.is_empty() {
+        Err(Failure(format!("{flag}: {why}")))
+    } else {
+        Err(Failure(format!("{flag} {value}: {why}")))
+    }
 }
 
 fn main() -> ExitCode {
@@ -269,49 +293,157 @@ fn main() -> ExitCode {
     }
 }
 
-/// The plant as the user gave it: a transfer function, or a model identified from a bump test.
+/// The plant as the user gave it (a transfer function, or a model identified from a bump test)
+/// and the loop's sampling.
 struct Plant {
     tf: TransferFunction,
     fits: Option<Vec<Fit>>,
-    /// The loop's sampling interval.
+    /// The loop's sampling interval (s).
     dt: f64,
+    /// The run's length (samples).
+    samples: usize,
+    /// Warnings on the sampling, printed once the loop is built.
+    warnings: Vec<String>,
+}
+
+/// `x` for a message: exponent notation where the digits would run on (`1e300`, not 301 digits).
+fn num(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e15).contains(&x.abs()) { format!("{x:e}") } else { format!("{x}") }
 }
 
 fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
-    if let Some(path) = &a.step_data {
-        if a.tf.is_some() || a.num.is_some() {
+    let (tf, fits, data_dt) = match &a.step_data {
+        Some(path) => {
+            let given = [(a.tf.is_some(), "--tf"), (a.num.is_some(), "--num"), (a.den.is_some(), "--den")];
+            if let Some((_, flag)) = given.iter().find(|(g, _)| *g) {
+                return fail(
+                    "--step-data",
+                    path.display(),
+                    format!("give either a plant ({flag}) or bump-test data, not both"),
+                );
+            }
+            if let Some(delay) = a.delay {
+                return fail("--delay", num(delay), "the bump test's model has its own dead time; leave --delay out");
+            }
+            let data = read_step_data(path)?;
+            let fits = identify(&data).or_else(|e| fail("--step-data", path.display(), e))?;
+            let tf = fits[0].model.transfer_function().or_else(|e| fail("--step-data", path.display(), e))?;
+            if tf_gain(&tf) < 0.0 {
+                return fail(
+                    "--step-data",
+                    path.display(),
+                    format!(
+                        "the bump test's gain is negative ({} per unit of u): a reverse-acting loop, which the \
+                         tuners do not take; negate the y column, tune that, and run the controller reverse-acting \
+                         (e = y − r)",
+                        num(tf_gain(&tf))
+                    ),
+                );
+            }
+            (tf, Some(fits), Some(data.dt()))
+        }
+        None => {
+            let (num_c, den_c) = match (&a.tf, &a.num, &a.den) {
+                (Some(t), None, None) => tf_parse::parse(t).or_else(|e| fail("--tf", format!("{t:?}"), e))?,
+                (None, Some(n), Some(d)) => (n.clone(), d.clone()),
+                (None, Some(_), None) | (None, None, Some(_)) => {
+                    return fail("--num/--den", "", "give both --num and --den");
+                }
+                (None, None, None) => {
+                    return fail(
+                        "--tf",
+                        "(missing)",
+                        "give the plant: --tf \"NUM/DEN\", --num/--den, or --step-data FILE.csv",
+                    );
+                }
+                _ => return fail("--tf", "", "give either --tf or --num/--den, not both"),
+            };
+            let what = || match &a.tf {
+                Some(t) => ("--tf", format!("{t:?}")),
+                None => ("--num/--den", format!("{num_c:?}/{den_c:?}")),
+            };
+            let tf = TransferFunction::new(&num_c, &den_c).or_else(|e| fail(what().0, what().1, e))?;
+            let delay = a.delay.unwrap_or(0.0);
+            let tf = tf.with_dead_time(delay).or_else(|e| fail("--delay", num(delay), e))?;
+            if tf_gain(&tf) < 0.0 {
+                let (flag, text) = what();
+                return fail(
+                    flag,
+                    text,
+                    "the plant's gain is negative: a reverse-acting loop, which the tuners do not take; tune −G \
+                     (the numerator's sign flipped) with the actuator range flipped (--u-min −U_MAX --u-max \
+                     −U_MIN), and run the controller reverse-acting (e = y − r)",
+                );
+            }
+            (tf, None, None)
+        }
+    };
+    // The loop's sampling: the user's, else the bump test's Δt, else the benchmark batch's rule
+    // (Δt = T/40, twenty residence times).
+    let t = residence_time(&tf);
+    let dt = match (a.dt, data_dt) {
+        (Some(dt), _) => check_dt(dt)?,
+        (None, Some(dt)) => dt,
+        (None, None) => sampling(&tf)
+            .map(|(dt, _)| dt)
+            .or_else(|e| fail("--dt", "(default)", format!("{e}; give --dt SECONDS and --samples N")))?,
+    };
+    let default_run = (20.0 * t / dt).round();
+    let samples = match a.samples {
+        Some(n) => n,
+        None if t.is_finite() && t > 0.0 && (1.0..=MAX_HORIZON as f64).contains(&default_run) => default_run as usize,
+        None => {
             return fail(
-                "--step-data",
-                path.display(),
-                "give either a plant (--tf/--num/--den) or bump-test data, not both",
+                "--samples",
+                "(default)",
+                format!(
+                    "twenty residence times (T = {} s) at Δt = {} s are {} samples; give --samples N",
+                    num(t),
+                    num(dt),
+                    num(default_run)
+                ),
             );
         }
-        let data = read_step_data(path)?;
-        let dt = check_dt(a.dt.unwrap_or(data.dt()))?;
-        let fits = identify(&data).or_else(|e| fail("--step-data", path.display(), e))?;
-        let tf = fits[0].model.transfer_function().or_else(|e| fail("--step-data", path.display(), e))?;
-        return Ok(Plant { tf, fits: Some(fits), dt });
-    }
-    let dt = check_dt(a.dt.unwrap_or(1.0))?;
-    let (num, den) = match (&a.tf, &a.num, &a.den) {
-        (Some(t), None, None) => tf_parse::parse(t).or_else(|e| fail("--tf", format!("{t:?}"), e))?,
-        (None, Some(n), Some(d)) => (n.clone(), d.clone()),
-        (None, Some(_), None) | (None, None, Some(_)) => return fail("--num/--den", "", "give both --num and --den"),
-        (None, None, None) => {
-            return fail("--tf", "(missing)", "give the plant: --tf \"NUM/DEN\", --num/--den, or --step-data FILE.csv");
-        }
-        _ => return fail("--tf", "", "give either --tf or --num/--den, not both"),
     };
-    let tf = TransferFunction::new(&num, &den).or_else(|e| match &a.tf {
-        Some(t) => fail("--tf", format!("{t:?}"), e),
-        None => fail("--num/--den", format!("{num:?}/{den:?}"), e),
-    })?;
-    let tf = tf.with_dead_time(a.delay).or_else(|e| fail("--delay", a.delay, e))?;
-    Ok(Plant { tf, fits: None, dt })
+    let mut warnings = Vec::new();
+    if t.is_finite() && t > 0.0 {
+        let run = samples as f64 * dt;
+        if run < 5.0 * t {
+            warnings.push(format!(
+                "the run ({samples} samples of {} s, {} s) is shorter than five residence times (T = {} s): \
+                 gains tuned on it need not settle after it; twenty (the default) are --samples {}",
+                num(dt),
+                num(run),
+                num(t),
+                num(default_run)
+            ));
+        }
+        if dt > t / 10.0 {
+            warnings.push(format!(
+                "Δt = {} s is more than a tenth of the plant's residence time (T = {} s): the sampled \
+                 loop is far from the continuous one; the default is about T/40",
+                num(dt),
+                num(t)
+            ));
+        }
+    }
+    Ok(Plant { tf, fits, dt, samples, warnings })
+}
+
+/// The plant's low-frequency gain: `N(0)/D(0)`, or for a plant with poles or zeros at the origin
+/// the ratio of the lowest non-zero coefficients (`K'` of an integrating plant); for a plant
+/// without poles in the right half-plane its sign is the loop's direction of action. An unstable
+/// plant gives `NaN` (its `N(0)/D(0)` says nothing of the direction: `1/(s − 1)` is direct-acting).
+fn tf_gain(tf: &TransferFunction) -> f64 {
+    if tf.poles().iter().any(|&(re, _)| re > 0.0) {
+        return f64::NAN;
+    }
+    let low = |p: &[f64]| p.iter().rev().copied().find(|&c| c != 0.0).unwrap_or(0.0);
+    low(tf.numerator()) / low(tf.denominator())
 }
 
 fn check_dt(dt: f64) -> Result<f64, Failure> {
-    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { fail("--dt", dt, "a sampling interval > 0 seconds") }
+    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { fail("--dt", num(dt), "a sampling interval > 0 seconds") }
 }
 
 fn read_step_data(path: &PathBuf) -> Result<StepResponse, Failure> {
@@ -321,10 +453,13 @@ fn read_step_data(path: &PathBuf) -> Result<StepResponse, Failure> {
         let cols: Vec<&str> = line.split(',').map(str::trim).collect();
         let nums: Option<Vec<f64>> = cols.iter().map(|c| c.parse::<f64>().ok()).collect();
         match nums {
-            Some(v) if v.len() == 3 => {
+            Some(v) if v.len() == 3 && v.iter().all(|x| x.is_finite()) => {
                 t.push(v[0]);
                 u.push(v[1]);
                 y.push(v[2]);
+            }
+            Some(v) if v.len() == 3 => {
+                return fail("--step-data", path.display(), format!("line {}: t,u,y must be finite numbers", k + 1));
             }
             None if k == 0 => {} // a header
             _ => return fail("--step-data", path.display(), format!("line {}: expected three numbers t,u,y", k + 1)),
@@ -333,57 +468,128 @@ fn read_step_data(path: &PathBuf) -> Result<StepResponse, Failure> {
     StepResponse::from_samples(&t, &u, &y).or_else(|e| fail("--step-data", path.display(), e))
 }
 
-/// The loop and the box of the arguments.
-fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<(ClosedLoop, GainBox), Failure> {
+/// Flags the command does not use: an error naming the first one given, with `why`.
+fn unused(flags: &[(bool, &str)], why: &str) -> Result<(), Failure> {
+    match flags.iter().find(|(given, _)| *given) {
+        Some((_, flag)) => fail(flag, "", why),
+        None => Ok(()),
+    }
+}
+
+/// The steady input the setpoint needs (or, integrating, the input that moves y by the setpoint
+/// in one residence time): the default actuator limits are ten times it either way.
+fn steady_input(p: &Plant, setpoint: f64) -> f64 {
+    let t = residence_time(&p.tf).max(p.dt);
+    match Reduction::of(&p.tf) {
+        Ok(r) if r.integrating => setpoint / (r.gain * t),
+        Ok(r) => setpoint / r.gain,
+        Err(_) => p.tf.dc_gain().filter(|g| *g != 0.0).map_or(setpoint, |g| setpoint / g),
+    }
+    .abs()
+    .max(f64::MIN_POSITIVE)
+}
+
+/// The loop of the arguments.
+fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
     let dt = p.dt;
     let rounding = if p.fits.is_some() { DelayRounding::Nearest } else { DelayRounding::Exact };
     let discrete = DiscretePlant::new(&p.tf, dt, Discretisation::Zoh, rounding).or_else(|e| match e {
-        PlantError::FractionalDeadTime { dead_time, dt, .. } => {
-            fail("--delay", dead_time, format!("not a whole number of --dt {dt} s samples; give a multiple of --dt"))
-        }
-        PlantError::TooLarge { .. } => fail("--delay", a.delay, e),
-        e => fail("--tf", format!("{:?}", a.tf.clone().unwrap_or_default()), e),
+        PlantError::FractionalDeadTime { dead_time, dt, .. } => fail(
+            "--delay",
+            num(dead_time),
+            format!("not a whole number of --dt {} s samples; give a multiple of --dt", num(dt)),
+        ),
+        PlantError::TooLarge { .. } => fail("--delay", num(a.delay.unwrap_or(0.0)), e),
+        e => fail("--tf", format!("{:?}", a.tf.clone().unwrap_or_default()), format!("at Δt = {} s: {e}", num(dt))),
     })?;
-    let red = Reduction::of(&p.tf).ok();
-    let t = residence_time(&p.tf).max(dt);
-    // The steady input the setpoint needs (or, integrating, the input that moves y by the
-    // setpoint in one residence time).
-    let u1 = match &red {
-        Some(r) if r.integrating => a.setpoint / (r.gain * t),
-        Some(r) => a.setpoint / r.gain,
-        None => p.tf.dc_gain().filter(|g| *g != 0.0).map_or(a.setpoint, |g| a.setpoint / g),
-    }
-    .abs()
-    .max(f64::MIN_POSITIVE);
+    let setpoint = a.setpoint.unwrap_or(1.0);
+    let u1 = steady_input(p, setpoint);
     let (u_min, u_max) = (a.u_min.unwrap_or(-10.0 * u1), a.u_max.unwrap_or(10.0 * u1));
-    let sat = Saturation::new(u_min, u_max).or_else(|e| fail("--u-min/--u-max", format!("{u_min}, {u_max}"), e))?;
-    let sp = Profile::constant(a.setpoint).or_else(|e| fail("--setpoint", a.setpoint, e))?;
-    let lp = ClosedLoop::new(discrete, sat, PidOptions::default(), sp, a.samples)
-        .or_else(|e| fail("--samples", a.samples, e))?;
-    let b = match &a.gain_box {
-        Some(text) => parse_box(text)?,
-        None => {
-            let Some(r) = red else {
-                return fail(
-                    "--box",
-                    "(default)",
-                    "this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX",
-                );
-            };
-            let theta = if r.integrating {
-                Ipdt::half_rule(&p.tf).map(|m| m.theta)
-            } else if r.complex.is_some() {
-                Underdamped::of(&p.tf).map(|m| m.theta)
-            } else {
-                Fopdt::half_rule(&p.tf).map(|m| m.theta)
-            };
-            let theta_e = theta.unwrap_or(r.theta).max(dt);
-            let k = if r.integrating { r.gain * t } else { r.gain };
-            GainBox::new([0.0; 3], [4.0 * t / (k * theta_e), 2.0 * t, t])
-                .or_else(|e| fail("--box", "(default)", format!("{e}; give --box KP_MAX,TI_MAX,TD_MAX")))?
-        }
+    if a.u_min.is_none() && !u_min.is_finite() || a.u_max.is_none() && !u_max.is_finite() {
+        return fail(
+            "--setpoint",
+            num(setpoint),
+            "the default actuator limits, ±10 × the steady input it needs, are not finite; give --u-min and --u-max",
+        );
+    }
+    let sat = Saturation::new(u_min, u_max)
+        .or_else(|e| fail("--u-min/--u-max", format!("{}, {}", num(u_min), num(u_max)), e))?;
+    let sp = Profile::constant(setpoint).or_else(|e| fail("--setpoint", num(setpoint), e))?;
+    let lp = ClosedLoop::new(discrete, sat, PidOptions::default(), sp, p.samples)
+        .or_else(|e| fail("--samples", p.samples, e))?;
+    for w in &p.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(lp)
+}
+
+/// The gain box of the arguments: `--box`, or the benchmark batch's rule.
+fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
+    if let Some(text) = &a.gain_box {
+        return parse_box(text);
+    }
+    let Ok(r) = Reduction::of(&p.tf) else {
+        return fail(
+            "--box",
+            "(default)",
+            "this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX",
+        );
     };
-    Ok((lp, b))
+    let t = residence_time(&p.tf).max(p.dt);
+    let theta = if r.integrating {
+        Ipdt::half_rule(&p.tf).map(|m| m.theta)
+    } else if r.complex.is_some() {
+        Underdamped::of(&p.tf).map(|m| m.theta)
+    } else {
+        Fopdt::half_rule(&p.tf).map(|m| m.theta)
+    };
+    let theta_e = theta.unwrap_or(r.theta).max(p.dt);
+    let k = if r.integrating { r.gain * t } else { r.gain };
+    GainBox::new([0.0; 3], [4.0 * t / (k * theta_e), 2.0 * t, t])
+        .or_else(|e| fail("--box", "(default)", format!("{e}; give --box KP_MAX,TI_MAX,TD_MAX")))
+}
+
+/// Gains on an edge of the box where the best may lie beyond it: `Kp` at either end, `τI` at
+/// either end (its floor counts as its lower end), `τD` at the top (`τD = 0` is a PI
+/// controller, not an edge).
+fn box_edges(b: &GainBox, g: Gains) -> Vec<&'static str> {
+    let (x, lo, hi) = (g.to_array(), b.low(), b.high());
+    let mut edges = Vec::new();
+    if hi[0] > lo[0] && (x[0] <= lo[0] || x[0] >= hi[0]) {
+        edges.push("Kp");
+    }
+    if hi[1] > lo[1] && (x[1] <= lo[1].max(b.ti_floor()) || x[1] >= hi[1]) {
+        edges.push("τI");
+    }
+    if hi[2] > lo[2] && x[2] >= hi[2] {
+        edges.push("τD");
+    }
+    edges
+}
+
+/// A warning on stderr when `g` lies on an edge of the box (see [`box_edges`]).
+fn warn_edges(b: &GainBox, g: Gains) {
+    let edges = box_edges(b, g);
+    if !edges.is_empty() {
+        let (lo, hi) = (b.low(), b.high());
+        eprintln!(
+            "warning: {} on the box's edge (Kp ∈ [{}, {}], τI ∈ [{}, {}] s, τD ∈ [{}, {}] s): better gains may lie \
+             outside it; widen --box and run again",
+            edges.join(", "),
+            num(lo[0]),
+            num(hi[0]),
+            num(lo[1]),
+            num(hi[1]),
+            num(lo[2]),
+            num(hi[2])
+        );
+    }
+}
+
+/// The loop's sampling, for the tables.
+fn loop_line(lp: &ClosedLoop) -> String {
+    let (dt, n) = (lp.dt(), lp.horizon());
+    format!("loop      Δt {} s, {n} samples ({} s)", num(dt), num(dt * n as f64))
 }
 
 fn parse_box(text: &str) -> Result<GainBox, Failure> {
@@ -439,38 +645,70 @@ fn plot(a: &LoopArgs, lp: &mut ClosedLoop, named: &[(&str, Gains)]) -> Result<()
     Ok(())
 }
 
-/// The arguments' loop run once with their gains: the loop, the gains, the record and the ISE
-/// (`+∞` if the run diverged; the record then ends where it did).
-fn run_once(a: &LoopArgs, g: &GainArgs) -> Result<(ClosedLoop, Gains, Trajectory, f64), Failure> {
+/// One run of the arguments' loop with their gains.
+struct Run {
+    lp: ClosedLoop,
+    gains: Gains,
+    traj: Trajectory,
+    /// `+∞` if the run diverged (the record then ends where it did).
+    ise: f64,
+    /// The sample at which it diverged.
+    diverged_at: Option<usize>,
+}
+
+fn run_once(a: &LoopArgs, g: &GainArgs, command: &str) -> Result<Run, Failure> {
+    unused(
+        &[(a.gain_box.is_some(), "--box")],
+        &format!("{command} runs the gains given; a box is for optimum and tune"),
+    )?;
     let p = plant(a)?;
-    let (mut lp, _) = closed_loop(a, &p)?;
-    let g = gains(g)?;
+    let mut lp = closed_loop(a, &p)?;
+    let gains = gains(g)?;
     let mut traj = Trajectory::with_capacity(lp.horizon());
-    let ise = lp.simulate(g, &mut traj).map_or(f64::INFINITY, |v| v);
-    Ok((lp, g, traj, ise))
+    let (ise, diverged_at) = match lp.simulate(gains, &mut traj) {
+        Ok(ise) => (ise, None),
+        Err(PlantError::Diverged { sample, .. }) => (f64::INFINITY, Some(sample)),
+        Err(e) => return fail("--kp/--ti/--td", gains, e),
+    };
+    if let Some(n) = diverged_at {
+        eprintln!(
+            "warning: the loop diverged at sample {n} (t = {} s): these gains make it unstable",
+            num(n as f64 * lp.dt())
+        );
+    }
+    Ok(Run { lp, gains, traj, ise, diverged_at })
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Evaluate { lp: a, gains: g } => {
-            let (mut lp, g, traj, ise) = run_once(&a, &g)?;
+            let Run { mut lp, gains: g, traj, ise, diverged_at } = run_once(&a, &g, "evaluate")?;
             let m = Metrics::from_trajectory(&traj, lp.dt());
             let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "iae": m.iae, "itae": m.itae,
-                           "overshoot": m.overshoot, "settling_time": m.settling_time});
+                           "overshoot": m.overshoot, "settling_time": m.settling_time, "diverged_at": diverged_at,
+                           "dt": lp.dt(), "samples": lp.horizon()});
             print(a.json, v, || {
+                out!("{}", loop_line(&lp));
                 out!("gains           {g:.4}");
-                out!("ISE             {ise:.6}");
-                out!("IAE             {:.6}", m.iae);
-                out!("ITAE            {:.6}", m.itae);
+                if let Some(n) = diverged_at {
+                    out!(
+                        "diverged        at sample {n} (t = {} s): the figures below are of the run up to it",
+                        num(n as f64 * lp.dt())
+                    );
+                }
+                out!("ISE  Σ e²       {ise:.6}");
+                out!("IAE  Σ |e|      {:.6}", m.iae);
+                out!("ITAE Σ t|e|     {:.6}", m.itae);
                 out!("overshoot       {:.2} %", 100.0 * m.overshoot);
                 out!("settling time   {}", m.settling_time.map_or("not settled".into(), |t| format!("{t:.2} s")));
             });
             plot(&a, &mut lp, &[("gains", g)])
         }
         Command::Step { lp: a, gains: g } => {
-            let (mut lp, g, traj, ise) = run_once(&a, &g)?;
+            let Run { mut lp, gains: g, traj, ise, diverged_at } = run_once(&a, &g, "step")?;
             let t: Vec<f64> = (0..traj.len()).map(|n| n as f64 * lp.dt()).collect();
-            let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "t": t, "y": traj.y, "u": traj.u});
+            let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "diverged_at": diverged_at,
+                           "t": t, "y": traj.y, "u": traj.u});
             print(a.json, v, || {
                 out!("{:>10} {:>12} {:>12}", "t (s)", "y", "u");
                 for n in 0..traj.len() {
@@ -481,7 +719,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Optimum { lp: a, grid_points } => {
             let p = plant(&a)?;
-            let (mut lp, b) = closed_loop(&a, &p)?;
+            let mut lp = closed_loop(&a, &p)?;
+            let b = gain_box(&a, &p)?;
             let start = Instant::now();
             let search = OptimumSearch { grid: Grid::Points(grid_points), ..OptimumSearch::default() };
             // The grid search reports no progress: a spinner says it is working.
@@ -497,11 +736,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             spinner.finish_and_clear();
             let opt = opt?;
             let seconds = start.elapsed().as_secs_f64();
+            warn_edges(&b, opt.gains);
             let v = json!({"kp": opt.gains.kp(), "ti": opt.gains.ti(), "td": opt.gains.td(), "ise": opt.ise,
                            "evaluations": opt.evaluations, "seconds": seconds, "grid_points": opt.grid_points,
-                           "box": {"low": b.low(), "high": b.high()}});
+                           "box": {"low": b.low(), "high": b.high()}, "at_box_edge": box_edges(&b, opt.gains),
+                           "dt": lp.dt(), "samples": lp.horizon()});
             print(a.json, v, || {
                 let (lo, hi) = (b.low(), b.high());
+                out!("{}", loop_line(&lp));
                 out!(
                     "box       Kp ∈ [{:.4}, {:.4}], τI ∈ [{:.4}, {:.4}] s, τD ∈ [{:.4}, {:.4}] s",
                     lo[0],
@@ -513,13 +755,21 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 );
                 out!("optimum   {:.4}", opt.gains);
                 out!("ISE       {:.6}", opt.ise);
-                out!("{} closed-loop runs ({} grid points) in {seconds:.2} s", opt.evaluations, opt.grid_points);
+                out!(
+                    "{} closed-loop runs ({} grid points, most stopped early past the best ISE so far) in {seconds:.2} s",
+                    opt.evaluations,
+                    opt.grid_points
+                );
             });
             plot(&a, &mut lp, &[("optimum", opt.gains)])
         }
         Command::Rules { lp: a } => {
+            unused(
+                &[(a.gain_box.is_some(), "--box")],
+                "rules prints each rule's own gains; a box is for optimum and tune",
+            )?;
             let p = plant(&a)?;
-            let (mut lp, _) = closed_loop(&a, &p)?;
+            let mut lp = closed_loop(&a, &p)?;
             let mut traj = Trajectory::with_capacity(lp.horizon());
             let mut rules = Vec::new();
             let mut named = Vec::new();
@@ -551,7 +801,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     Err(e) => json!({"error": e.to_string()}),
                 },
             };
-            print(a.json, json!({"model": model, "rules": rules}), || {
+            print(a.json, json!({"model": model, "rules": rules, "dt": lp.dt(), "samples": lp.horizon()}), || {
+                out!("{}", loop_line(&lp));
                 out!("model  {}", describe(&model));
                 print_rules(&rules);
             });
@@ -570,6 +821,19 @@ fn run(cli: Cli) -> Result<(), Failure> {
                      a plant (--tf NUM/DEN --relay)",
                 );
             };
+            unused(
+                &[
+                    (a.gain_box.is_some(), "--box"),
+                    (a.plot.is_some(), "--plot"),
+                    (a.setpoint.is_some(), "--setpoint"),
+                    (a.samples.is_some(), "--samples"),
+                    (a.dt.is_some(), "--dt"),
+                    (a.u_min.is_some(), "--u-min"),
+                    (a.u_max.is_some(), "--u-max"),
+                    (a.delay.is_some(), "--delay"),
+                ],
+                "identify --step-data fits models to the record alone; this flag is for the loop commands",
+            )?;
             let fits = identify(&read_step_data(&path)?).or_else(|e| fail("--step-data", path.display(), e))?;
             let list = fits_json(&fits);
             print(a.json, json!({"fits": list, "best": fits[0].model.name()}), || print_fits(&fits));
@@ -655,8 +919,12 @@ fn identify_relay(a: &LoopArgs, r: &RelayArgs) -> Result<(), Failure> {
             "a relay test drives a plant: give --tf (or --num/--den), not --step-data",
         );
     }
+    unused(
+        &[(a.gain_box.is_some(), "--box")],
+        "identify --relay prints each rule's own gains; a box is for optimum and tune",
+    )?;
     let p = plant(a)?;
-    let (mut lp, _) = closed_loop(a, &p)?;
+    let mut lp = closed_loop(a, &p)?;
     let o = relay_options(&lp, r);
     let actuator = lp.actuator();
     let test = relay_test(&mut lp.plant().clone(), actuator, &o).or_else(|e| relay_failure(&o, e))?;
@@ -682,8 +950,9 @@ fn identify_relay(a: &LoopArgs, r: &RelayArgs) -> Result<(), Failure> {
     });
     let exact = UltimatePoint::of(&p.tf).ok().map(|u| point_json(&u));
     let v = json!({"relay": relay, "exact": exact, "fits": fits_json(&test.fits), "best": test.fits[0].model.name(),
-                   "rules": rules});
+                   "rules": rules, "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
+        out!("{}", loop_line(&lp));
         out!(
             "relay     levels {:.4} / {:.4} around y = {}, hysteresis {}: {} steady cycles after {} samples",
             test.levels.0,
@@ -755,15 +1024,18 @@ fn tune(
     }
     let n = usize::try_from(budget).or_else(|_| fail("--budget", budget, "too large"))?;
     let p = plant(a)?;
-    let (mut lp, b) = closed_loop(a, &p)?;
+    let mut lp = closed_loop(a, &p)?;
     let start = Instant::now();
     let show = !a.json && std::io::stderr().is_terminal();
     let bar = indicatif::ProgressBar::new(budget);
     if !show {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let (name, gains, ise, runs) = match method {
+    // Each method's name, gains, ISE, runs and box (the pretrained policy proposes from its own
+    // range: no box).
+    let (name, gains, ise, runs, b) = match method {
         Method::Autotune => {
+            let b = gain_box(a, &p)?;
             let result = match start_with {
                 StartWith::Bump => {
                     let bump = 0.1 * (lp.actuator().max() - lp.actuator().min());
@@ -775,7 +1047,7 @@ fn tune(
                     autotune(&mut lp, &b, &AutotuneOptions::relay(o, n)).or_else(|e| relay_failure(&o, e))?
                 }
             };
-            ("autotune", result.best.gains, result.best.ise, result.experiments.len())
+            ("autotune", result.best.gains, result.best.ise, result.experiments.len(), Some(b))
         }
         Method::Pretrained => {
             if a.gain_box.is_some() {
@@ -803,28 +1075,43 @@ fn tune(
                     result.outside_family.len()
                 );
             }
-            ("pretrained", result.best.gains, result.best.ise, result.experiments.len())
+            ("pretrained", result.best.gains, result.best.ise, result.experiments.len(), None)
         }
         Method::Emtd3 | Method::Td3 | Method::Sac => {
+            let b = gain_box(a, &p)?;
             let mut cfg = TuneConfig { interactions: budget, ..TuneConfig::tuned_for_paper_loop() };
             cfg.agent.algorithm = match method {
                 Method::Td3 => Algorithm::Td3,
                 Method::Sac => Algorithm::Sac,
                 _ => cfg.agent.algorithm,
             };
-            let r = emtd3::tune_with_progress(&lp, &b, &cfg, seed, |pr| bar.set_position(pr.interaction))
-                .or_else(|e| fail("--method/--budget", format!("{} {budget}", cfg.agent.algorithm.name()), e))?;
-            (cfg.agent.algorithm.name(), r.gains, r.ise, r.explored.len())
+            let warmup = cfg.agent.algorithm.warmup();
+            let r =
+                emtd3::tune_with_progress(&lp, &b, &cfg, seed, |pr| bar.set_position(pr.interaction)).or_else(|e| {
+                    match e {
+                        emtd3::Emtd3Error::InvalidConfig { what: "warmup", .. } => fail(
+                            "--budget",
+                            budget,
+                            format!(
+                                "EMTD3 hands off to TD3 after a warm-up of {warmup} runs: give --budget above {warmup}"
+                            ),
+                        ),
+                        e => fail("--method/--budget", format!("{} {budget}", cfg.agent.algorithm.name()), e),
+                    }
+                })?;
+            (cfg.agent.algorithm.name(), r.gains, r.ise, r.explored.len(), Some(b))
         }
         Method::NelderMead => {
+            let b = gain_box(a, &p)?;
             let (lo, hi) = (b.low(), b.high());
             // From the box centre, a tenth of the box (any positive step along a fixed axis).
             let step: [f64; 3] = core::array::from_fn(|i| (0.1 * (hi[i] - lo[i])).max(1e-9));
             let runs = search_loop(&mut lp, &b, b.centre(), step, n)?;
             let best = best_of(&runs)?;
-            ("nelder-mead", best.gains, best.ise, runs.len())
+            ("nelder-mead", best.gains, best.ise, runs.len(), Some(b))
         }
         Method::Random => {
+            let b = gain_box(a, &p)?;
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let (lo, hi) = (b.low(), b.high());
             let mut best = (f64::INFINITY, b.gains(b.centre())?);
@@ -847,13 +1134,19 @@ fn tune(
                 done += gains.len();
                 bar.set_position(done as u64);
             }
-            ("random", best.1, best.0, n)
+            ("random", best.1, best.0, n, Some(b))
         }
     };
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs, "seconds": seconds});
+    let edges = b.map(|b| {
+        warn_edges(&b, gains);
+        box_edges(&b, gains)
+    });
+    let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
+                   "seconds": seconds, "at_box_edge": edges.unwrap_or_default(), "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
+        out!("{}", loop_line(&lp));
         out!("{name}: {gains:.4}");
         out!("ISE {ise:.6} after {runs} closed-loop runs ({seconds:.2} s)");
     });

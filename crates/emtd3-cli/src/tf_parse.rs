@@ -50,6 +50,9 @@ struct Parser<'a> {
     _text: &'a str,
 }
 
+/// What an `e` where a factor should be means.
+const DEAD_TIME: &str = "a dead time e^(-θs) goes in --delay θ (seconds), not in --tf";
+
 /// The deepest nesting and the highest degree a plant may be written with.
 const MAX_DEPTH: usize = 64;
 const MAX_DEGREE: usize = 64;
@@ -123,6 +126,10 @@ impl Parser<'_> {
             self.pos = start;
             return self.err("expected a whole-number power after '^' (e.g. (s+1)^3)");
         };
+        if self.chars.get(self.pos) == Some(&'.') {
+            self.pos = start;
+            return self.err("a whole-number power only (a fractional power is no rational transfer function)");
+        }
         if (base.len() - 1).saturating_mul(k as usize) > MAX_DEGREE {
             self.pos = start;
             return self.err(format!("the power makes a degree above {MAX_DEGREE}"));
@@ -172,6 +179,7 @@ impl Parser<'_> {
                     }
                 }
             }
+            Some('e') => self.err(DEAD_TIME),
             Some(c) => self.err(format!("unexpected {c:?}: expected a number, 's' or '('")),
             None => self.err("unexpected end: expected a number, 's' or '('"),
         }
@@ -188,8 +196,10 @@ pub(crate) fn parse(text: &str) -> Result<(Vec<f64>, Vec<f64>), ParseError> {
     } else {
         vec![1.0]
     };
-    if let Some(c) = p.peek() {
-        return p.err(format!("unexpected {c:?} after the transfer function"));
+    match p.peek() {
+        Some('e') => return p.err(DEAD_TIME),
+        Some(c) => return p.err(format!("unexpected {c:?} after the transfer function")),
+        None => {}
     }
     let descending = |mut v: Vec<f64>| {
         while v.len() > 1 && v.last() == Some(&0.0) {
@@ -231,6 +241,13 @@ mod tests {
         assert!(parse("1/((((s+1)^64)^64)^64)^64").unwrap_err().message.contains("degree"));
         assert!(parse(&format!("1/{}s{}", "(".repeat(100), ")".repeat(100))).unwrap_err().message.contains("nested"));
         assert_eq!(parse(&format!("{}1", "-".repeat(100_001))).unwrap().0, vec![-1.0]);
+        // `^1.5` once read as `^1` times 0.5 (a gain of 2 for 1/(s+1)^1.5).
+        for text in ["1/(s+1)^1.5", "1/(s+1)^2.5", "(s+1)^1./s"] {
+            let e = parse(text).unwrap_err();
+            assert!(e.message.contains("whole-number"), "{text}: {e}");
+        }
+        assert!(parse("e^(-10s)/(s+1)").unwrap_err().message.contains("--delay"));
+        assert!(parse("1/(s+1)e^(-2s)").unwrap_err().message.contains("--delay"));
     }
 }
 

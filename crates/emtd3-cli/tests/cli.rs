@@ -12,9 +12,23 @@ fn json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
-/// The paper's loop on the command line.
-const PAPER: [&str; 10] =
-    ["--tf", "0.3/(25s^2+10s+1)", "--delay", "10", "--setpoint", "7.5", "--u-min", "-20", "--u-max", "100"];
+/// The paper's loop on the command line (Δt = 1 s, 200 samples, as the paper samples it).
+const PAPER: [&str; 14] = [
+    "--tf",
+    "0.3/(25s^2+10s+1)",
+    "--delay",
+    "10",
+    "--setpoint",
+    "7.5",
+    "--u-min",
+    "-20",
+    "--u-max",
+    "100",
+    "--dt",
+    "1",
+    "--samples",
+    "200",
+];
 
 fn with<'a>(cmd: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut v = vec![cmd];
@@ -86,7 +100,7 @@ fn identify_and_rules_work_from_a_recorded_bump_test() {
     let path = std::env::temp_dir().join(format!("emtd3-cli-bump-{}.csv", std::process::id()));
     std::fs::write(&path, csv).unwrap();
     let file = path.to_str().unwrap();
-    let v = json(&["identify", "--step-data", file, "--dt", "0.5", "--json"]);
+    let v = json(&["identify", "--step-data", file, "--json"]);
     let fits = v["fits"].as_array().unwrap();
     let fopdt = fits.iter().find(|f| f["model"] == "fopdt").unwrap();
     assert!((fopdt["params"]["gain"].as_f64().unwrap() - 2.0).abs() < 1e-3, "{fopdt}");
@@ -100,7 +114,7 @@ fn identify_and_rules_work_from_a_recorded_bump_test() {
 
 #[test]
 fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
-    let cases: [(&[&str], &str); 24] = [
+    let cases: [(&[&str], &str); 38] = [
         (&["tune", "--tf", "1/(s+1)^2", "--method", "pretrained", "--box", "5,5,5"], "--box"),
         // The pretrained policy needs a plant that settles after a bump.
         (&["tune", "--tf", "1/(s(5s+1))", "--delay", "3", "--dt", "0.5", "--method", "pretrained"], "--method"),
@@ -121,7 +135,7 @@ fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
         (&["rules", "--tf", "1/((((s+1)^64)^64)^64)^64"], "--tf"),
         (&["rules", "--tf", "1/(s+1"], "--tf"),
         (&["rules", "--tf", "s^2/(s+1)"], "--tf"),
-        (&["rules", "--tf", "1/(s+1)", "--delay", "0.5"], "--delay"),
+        (&["rules", "--tf", "1/(s+1)", "--dt", "1", "--delay", "0.5"], "--delay"),
         (&["rules", "--tf", "1/(s+1)", "--box", "1:0,1,1"], "--box"),
         (&["rules", "--tf", "1/(s+1)", "--box", "1,2"], "--box"),
         (&["rules", "--step-data", "/nonexistent/bump.csv"], "--step-data"),
@@ -129,6 +143,26 @@ fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
         (&["evaluate", "--tf", "1/(s+1)", "--kp", "1", "--ti", "-1"], "--kp/--ti/--td"),
         (&["tune", "--tf", "1/(s+1)", "--method", "gradient"], "--method"),
         (&["rules"], "--tf"),
+        // Negative numbers reach the flag's own check (not "unexpected argument '-1'").
+        (&["rules", "--tf", "1/(s+1)", "--dt", "-1"], "--dt"),
+        (&["rules", "--tf", "1/(s+1)", "--samples", "-5"], "--samples"),
+        (&["tune", "--tf", "1/(s+1)", "--budget", "-3"], "--budget"),
+        // A reverse-acting plant: refused with what to do, not tuned to Kp = 0.
+        (&["tune", "--tf", "-2/(10s+1)", "--box", "5,50,10"], "--tf"),
+        (&["rules", "--num", "-1", "--den", "1,0"], "--num/--den"),
+        // `^1.5` once parsed as `^1` times 0.5.
+        (&["rules", "--tf", "1/(s+1)^1.5"], "--tf"),
+        (&["rules", "--tf", "e^(-10s)/(s+1)"], "--tf"),
+        // Flags a command does not use are refused, not ignored.
+        (&["evaluate", "--tf", "1/(s+1)", "--kp", "1", "--ti", "1", "--box", "1,1,1"], "--box"),
+        (&["rules", "--tf", "1/(s+1)", "--box", "1,1,1"], "--box"),
+        (&["rules", "--step-data", "bump.csv", "--delay", "1"], "--delay"),
+        (&["rules", "--step-data", "bump.csv", "--den", "1,1"], "--step-data"),
+        // Blamed on what the user gave.
+        (&["evaluate", "--tf", "1/(s+1)", "--kp", "1", "--ti", "1", "--setpoint", "1e308"], "--setpoint"),
+        (&["tune", "--tf", "1/(s+1)", "--method", "emtd3", "--budget", "70"], "--budget"),
+        // An unstable plant has no residence time to sample by.
+        (&["evaluate", "--tf", "1/(s-1)", "--kp", "2", "--ti", "5"], "--dt"),
     ];
     for (args, flag) in cases {
         let out = emtd3(args);
@@ -142,7 +176,7 @@ fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
     let out = emtd3(&["rules", "--tf", "1/(s+1"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("column 7"));
     // A fractional delay says what to give instead.
-    let out = emtd3(&["rules", "--tf", "1/(s+1)", "--delay", "0.5"]);
+    let out = emtd3(&["rules", "--tf", "1/(s+1)", "--dt", "1", "--delay", "0.5"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("multiple of --dt"));
     // --help is not an error.
     assert_eq!(emtd3(&["--help"]).status.code(), Some(0));
@@ -180,4 +214,72 @@ fn odd_but_valid_requests_work() {
     let v = json(&["rules", "--tf", "0.2/(s(5s+1))", "--delay", "3", "--dt", "0.5", "--samples", "400", "--json"]);
     let simc = v["rules"].as_array().unwrap().iter().find(|r| r["name"] == "simc").unwrap().clone();
     assert!(simc["ise"].as_f64().unwrap().is_finite(), "{v}");
+}
+
+/// stderr of a successful run.
+fn warnings(args: &[&str]) -> String {
+    let out = emtd3(args);
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn the_loop_is_sampled_for_the_plant_unless_told() {
+    // The paper's plant: T = 20 s, so Δt = T/40 = 0.5 s and twenty residence times, 800 samples.
+    let v = json(&["rules", "--tf", "0.3/(25s^2+10s+1)", "--delay", "10", "--json"]);
+    assert_eq!((v["dt"].as_f64(), v["samples"].as_u64()), (Some(0.5), Some(800)), "{v}");
+    // A slow plant: T = 1100 s; Δt = 27.5 s shortened to 25 (four samples of dead time).
+    let v = json(&["optimum", "--tf", "1/(1000s+1)", "--delay", "100", "--grid-points", "2000", "--json"]);
+    assert_eq!((v["dt"].as_f64(), v["samples"].as_u64()), (Some(25.0), Some(880)), "{v}");
+    // Its old default, 200 samples of 1 s, tunes on a sixth of the plant's residence time: warned.
+    let stderr =
+        warnings(&["tune", "--tf", "1/(1000s+1)", "--delay", "100", "--dt", "1", "--samples", "200", "--budget", "3"]);
+    assert!(stderr.contains("shorter than five residence times") && stderr.contains("--samples 22000"), "{stderr}");
+    // A plant as fast as the sampling: warned.
+    let stderr = warnings(&["rules", "--tf", "1/(s+1)", "--dt", "1"]);
+    assert!(stderr.contains("more than a tenth"), "{stderr}");
+    assert!(warnings(&with("rules", &[])).is_empty(), "the paper's own sampling draws no warning");
+}
+
+#[test]
+fn results_say_where_they_stand() {
+    // A fast plant: the box's τI range ends below the old fixed 0.01 s floor; the optimum stays
+    // inside the box.
+    let v =
+        json(&["optimum", "--tf", "1/(0.001s+1)", "--delay", "0.0002", "--dt", "0.0001", "--samples", "200", "--json"]);
+    let ti_max = v["box"]["high"][1].as_f64().unwrap();
+    assert!(ti_max < 0.01 && v["ti"].as_f64().unwrap() <= ti_max, "{v}");
+    // An integrating plant's default box holds its optimum at τI's top: flagged, in the JSON too.
+    let args = ["optimum", "--tf", "1/(s(1+s))", "--delay", "1", "--grid-points", "10000"];
+    let v = json(&[&args[..], &["--json"]].concat());
+    assert_eq!(v["at_box_edge"], serde_json::json!(["τI"]), "{v}");
+    assert!(warnings(&args).contains("box's edge"));
+    // A diverging run is reported as such: where, and an ISE of null (∞) in the JSON.
+    let args = ["evaluate", "--tf", "1/(s-1)", "--dt", "0.1", "--samples", "1000", "--kp", "0.5", "--ti", "5"];
+    let v = json(&[&args[..], &["--json"]].concat());
+    assert!(v["diverged_at"].as_u64().is_some() && v["ise"].is_null(), "{v}");
+    assert!(warnings(&args).contains("diverged at sample"));
+    let v = json(&with("evaluate", &["--kp", "2.8", "--ti", "12.7", "--json"]));
+    assert!(v["diverged_at"].is_null(), "{v}");
+}
+
+#[test]
+fn a_bump_test_with_a_bad_line_names_the_line() {
+    let mut csv = String::from("t,u,y\n");
+    for n in 0..60 {
+        let y = if n == 50 {
+            "NaN".to_string()
+        } else {
+            format!("{}", if n < 5 { 0.0 } else { 1.0 - (-(n as f64 - 5.0) / 10.0).exp() })
+        };
+        csv.push_str(&format!("{n},{},{y}\n", if n < 5 { 0.0 } else { 1.0 }));
+    }
+    let path = std::env::temp_dir().join(format!("emtd3-cli-nan-{}.csv", std::process::id()));
+    std::fs::write(&path, csv).unwrap();
+    let out = emtd3(&["identify", "--step-data", path.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && stderr.contains("line 52"), "{stderr}");
+    let out = emtd3(&["identify", "--step-data", path.to_str().unwrap(), "--setpoint", "2"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--setpoint"), "flags identify does not use are refused");
+    let _ = std::fs::remove_file(path);
 }
