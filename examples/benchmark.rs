@@ -114,7 +114,7 @@ fn run() -> Result<(), LabError> {
             Long("json") => json = true,
             Long("out") => out = parser.value()?.into(),
             Long("help") | Short('h') => {
-                println!("usage: benchmark [--json] [--out DIR]");
+                emtd3_lab::out!("usage: benchmark [--json] [--out DIR]");
                 return Ok(());
             }
             _ => return Err(arg.unexpected().into()),
@@ -125,10 +125,10 @@ fn run() -> Result<(), LabError> {
     figure(&rows, &out)?;
     if json {
         let text = serde_json::to_string_pretty(&Report { plants: rows }).unwrap_or_default();
-        println!("{text}");
+        emtd3_lab::out!("{text}");
         return Ok(());
     }
-    println!(
+    emtd3_lab::out!(
         "{:<10} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>14}",
         "plant",
         "best rule",
@@ -149,7 +149,7 @@ fn run() -> Result<(), LabError> {
         let best_rule = r.rules.values().flatten().copied().fold(f64::INFINITY, f64::min);
         let worst_ident = r.identified_rules.values().flatten().copied().fold(0.0, f64::max);
         let a = |m: &BTreeMap<String, f64>, b: usize| m[&b.to_string()];
-        println!(
+        emtd3_lab::out!(
             "{:<10} {:>8.3} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>8.4} {:>14}",
             r.name,
             best_rule,
@@ -175,7 +175,7 @@ fn run() -> Result<(), LabError> {
         let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<_>>();
         let an = col(&|r: &Row| r.autotune_noisy[&b.to_string()]);
         let rn = col(&|r: &Row| r.autotune_relay_noisy[&b.to_string()]);
-        println!(
+        emtd3_lab::out!(
             "{b:>2} runs, 1 % noise: autotune median {:.4}, worst {:.4}; from a relay test median {:.4}, worst {:.4}",
             quantile(&an, 0.5).unwrap_or(f64::NAN),
             quantile(&an, 1.0).unwrap_or(f64::NAN),
@@ -185,7 +185,7 @@ fn run() -> Result<(), LabError> {
         let at = col(&|r: &Row| r.autotune[&b.to_string()]);
         let ar = col(&|r: &Row| r.autotune_relay[&b.to_string()]);
         let nm = col(&|r: &Row| r.nelder_mead[&b.to_string()]);
-        println!(
+        emtd3_lab::out!(
             "{b:>2} runs: autotune median {:.4}, worst {:.4}; from a relay test median {:.4}, worst {:.4}; \
              Nelder–Mead median {:.4}, worst {:.4}",
             quantile(&at, 0.5).unwrap_or(f64::NAN),

@@ -53,18 +53,25 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let nm_gains = gain_box.gains([nm.x[0], nm.x[1], nm.x[2]])?;
 
-    println!("Coupled tanks (√h outflows, pump u ∈ [0, 1], 4 s pipe), level 0 → 0.30 m in 600 s");
-    println!();
-    println!("{:<30} {:>8} {:>9} {:>8} {:>10} {:>8}", "", "Kp", "τI (s)", "τD (s)", "Σ e² (m²)", "ratio");
+    emtd3_lab::out!("Coupled tanks (√h outflows, pump u ∈ [0, 1], 4 s pipe), level 0 → 0.30 m in 600 s");
+    emtd3_lab::out!();
+    emtd3_lab::out!("{:<30} {:>8} {:>9} {:>8} {:>10} {:>8}", "", "Kp", "τI (s)", "τD (s)", "Σ e² (m²)", "ratio");
     let row = |name: &str, g: Gains, ise: f64| {
-        println!("{name:<30} {:>8.3} {:>9.2} {:>8.2} {:>10.5} {:>8.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise)
+        emtd3_lab::out!(
+            "{name:<30} {:>8.3} {:>9.2} {:>8.2} {:>10.5} {:>8.4}",
+            g.kp(),
+            g.ti(),
+            g.td(),
+            ise,
+            ise / opt.ise
+        )
     };
     row("EMTD3 (tuned preset, 1000)", rl.gains, rl.ise);
     row("Nelder–Mead from centre (60)", nm_gains, nm.f);
     row("optimum (grid + Nelder–Mead)", opt.gains, opt.ise);
-    println!();
-    println!("EMTD3: 1000 runs in {t_rl:.2} s; the optimum: {} runs in {t_opt:.2} s.", opt.evaluations);
+    emtd3_lab::out!();
+    emtd3_lab::out!("EMTD3: 1000 runs in {t_rl:.2} s; the optimum: {} runs in {t_opt:.2} s.", opt.evaluations);
     lp.simulate(opt.gains, &mut traj)?;
-    println!("At the optimum the level ends at {:.4} m.", traj.y[traj.len() - 1]);
+    emtd3_lab::out!("At the optimum the level ends at {:.4} m.", traj.y[traj.len() - 1]);
     Ok(())
 }

@@ -41,11 +41,18 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let simc = tuning::Rule::Simc { tau_c: None }.gains(&plant)?;
     let simc_ise = lp.ise_or_inf(simc, &mut Trajectory::default());
 
-    println!("{:<10} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
+    emtd3_lab::out!("{:<10} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
     for (name, g, ise) in
         [("EMTD3", result.gains, result.ise), ("optimum", opt.gains, opt.ise), ("SIMC", simc, simc_ise)]
     {
-        println!("{name:<10} {:>8.3} {:>8.3} {:>8.3} {:>10.3} {:>8.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise);
+        emtd3_lab::out!(
+            "{name:<10} {:>8.3} {:>8.3} {:>8.3} {:>10.3} {:>8.4}",
+            g.kp(),
+            g.ti(),
+            g.td(),
+            ise,
+            ise / opt.ise
+        );
     }
     Ok(())
 }

@@ -29,7 +29,9 @@ fn run() -> Result<(), LabError> {
             Long("horizon") => horizon = Some(parser.value()?.parse::<usize>()?),
             Long("json") => json = true,
             Long("help") | Short('h') => {
-                println!("usage: evaluate --case 1|2 --kp KP --ti TI --td TD [--json] [--setpoint R] [--horizon K]");
+                emtd3_lab::out!(
+                    "usage: evaluate --case 1|2 --kp KP --ti TI --td TD [--json] [--setpoint R] [--horizon K]"
+                );
                 return Ok(());
             }
             _ => return Err(arg.unexpected().into()),
@@ -57,21 +59,24 @@ fn run() -> Result<(), LabError> {
             "rise_time": m.rise_time, "settling_time": m.settling_time, "steady_state_error": m.steady_state_error,
             "total_variation": m.total_variation, "diverged": diverged,
         });
-        println!("{v}");
+        emtd3_lab::out!("{v}");
     } else {
-        println!("{case}, gains Kp = {kp}, τI = {ti_used}{}, τD = {td}", if floored { " (floored)" } else { "" });
+        emtd3_lab::out!(
+            "{case}, gains Kp = {kp}, τI = {ti_used}{}, τD = {td}",
+            if floored { " (floored)" } else { "" }
+        );
         if let Err(e) = outcome {
-            println!("  {e}");
+            emtd3_lab::out!("  {e}");
         }
         let opt = |v: Option<f64>| v.map_or("not reached".to_string(), |t| format!("{t:.2} s"));
-        println!("  ISE                {:>12.4}", m.ise);
-        println!("  IAE                {:>12.4}", m.iae);
-        println!("  ITAE               {:>12.4}", m.itae);
-        println!("  overshoot          {:>11.2} %", 100.0 * m.overshoot);
-        println!("  rise time (10-90%) {:>12}", opt(m.rise_time));
-        println!("  settling time (2%) {:>12}", opt(m.settling_time));
-        println!("  steady-state error {:>12.4}", m.steady_state_error);
-        println!("  total variation u  {:>12.4}", m.total_variation);
+        emtd3_lab::out!("  ISE                {:>12.4}", m.ise);
+        emtd3_lab::out!("  IAE                {:>12.4}", m.iae);
+        emtd3_lab::out!("  ITAE               {:>12.4}", m.itae);
+        emtd3_lab::out!("  overshoot          {:>11.2} %", 100.0 * m.overshoot);
+        emtd3_lab::out!("  rise time (10-90%) {:>12}", opt(m.rise_time));
+        emtd3_lab::out!("  settling time (2%) {:>12}", opt(m.settling_time));
+        emtd3_lab::out!("  steady-state error {:>12.4}", m.steady_state_error);
+        emtd3_lab::out!("  total variation u  {:>12.4}", m.total_variation);
     }
     Ok(())
 }

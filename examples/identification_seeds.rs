@@ -57,7 +57,7 @@ fn run() -> Result<(), LabError> {
         match arg {
             Long("seeds") => seeds = parser.value()?.parse()?,
             Long("help") | Short('h') => {
-                println!("usage: identification_seeds [--seeds 20]");
+                emtd3_lab::out!("usage: identification_seeds [--seeds 20]");
                 return Ok(());
             }
             _ => return Err(arg.unexpected().into()),
@@ -68,10 +68,17 @@ fn run() -> Result<(), LabError> {
     }
     let batch = benchmark::batch()?;
     let rows = batch.par_iter().map(|p| plant_seeds(p, seeds)).collect::<Result<Vec<_>, _>>()?;
-    println!("{seeds} noise draws a plant; a rule passes when its ratio is within 5 % either way");
-    println!(
+    emtd3_lab::out!("{seeds} noise draws a plant; a rule passes when its ratio is within 5 % either way");
+    emtd3_lab::out!(
         "{:<10} {:>22} {:>8} {:>22} {:>8} {:>16} {:>16} {:>8}",
-        "plant", "vs true: range", "all in", "vs clean: range", "all in", "(furthest rule)", "θ̂ mean ± sd", "CR sd"
+        "plant",
+        "vs true: range",
+        "all in",
+        "vs clean: range",
+        "all in",
+        "(furthest rule)",
+        "θ̂ mean ± sd",
+        "CR sd"
     );
     let share =
         |v: &[(f64, f64)]| v.iter().filter(|(lo, hi)| *lo >= 0.95 && *hi <= 1.05).count() as f64 / v.len() as f64;
@@ -86,7 +93,7 @@ fn run() -> Result<(), LabError> {
         let mean = r.theta.iter().sum::<f64>() / n;
         let sd = (r.theta.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
         let theta = if r.theta.is_empty() { "-".to_string() } else { format!("{mean:.3} ± {sd:.3}") };
-        println!(
+        emtd3_lab::out!(
             "{:<10} {:>22} {:>7.0}% {:>22} {:>7.0}% {:>16} {:>16} {:>8}",
             r.name,
             range(&r.against_true),
@@ -109,7 +116,7 @@ fn run() -> Result<(), LabError> {
             })
             .count()
     };
-    println!(
+    emtd3_lab::out!(
         "draws in which every plant passes: {} of {seeds} against the true plant's rules, {} of {seeds} against the noise-free fit's",
         every(&|r| &r.against_true),
         every(&|r| &r.against_clean)

@@ -24,7 +24,7 @@ fn run() -> Result<(), LabError> {
             Long("step") => step = parser.value()?.parse::<f64>()?,
             Long("threads") => threads = Some(parser.value()?.parse::<usize>()?),
             Long("help") | Short('h') => {
-                println!("usage: optimum --case 1|2 [--json] [--step 0.1] [--threads N]");
+                emtd3_lab::out!("usage: optimum --case 1|2 [--json] [--step 0.1] [--threads N]");
                 return Ok(());
             }
             _ => return Err(arg.unexpected().into()),
@@ -52,11 +52,11 @@ fn run() -> Result<(), LabError> {
             "grid": {"kp": opt.grid_gains.kp(), "ti": opt.grid_gains.ti(), "td": opt.grid_gains.td(), "ise": opt.grid_ise},
             "step": step, "evaluations": opt.evaluations, "seconds": seconds,
         });
-        println!("{v}");
+        emtd3_lab::out!("{v}");
         return Ok(());
     }
     let bx = case.gain_box();
-    println!(
+    emtd3_lab::out!(
         "{case}: box Kp ∈ [{}, {}], τI ∈ [{}, {}], τD ∈ [{}, {}], grid step {step}",
         bx.low()[0],
         bx.high()[0],
@@ -65,9 +65,16 @@ fn run() -> Result<(), LabError> {
         bx.low()[2],
         bx.high()[2]
     );
-    println!("{:<18} {:>9} {:>9} {:>9} {:>12} {:>9}", "method", "Kp", "τI", "τD", "ISE", "ratio");
+    emtd3_lab::out!("{:<18} {:>9} {:>9} {:>9} {:>12} {:>9}", "method", "Kp", "τI", "τD", "ISE", "ratio");
     let row = |name: &str, g: Gains, ise: f64| {
-        println!("{name:<18} {:>9.4} {:>9.4} {:>9.4} {:>12.4} {:>9.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise);
+        emtd3_lab::out!(
+            "{name:<18} {:>9.4} {:>9.4} {:>9.4} {:>12.4} {:>9.4}",
+            g.kp(),
+            g.ti(),
+            g.td(),
+            ise,
+            ise / opt.ise
+        );
     };
     row("optimum", opt.gains, opt.ise);
     row("grid best", opt.grid_gains, opt.grid_ise);
@@ -77,6 +84,6 @@ fn run() -> Result<(), LabError> {
         let g = rule.gains(&plant)?;
         row(rule.name(), g, lp.ise_or_inf(g, &mut traj));
     }
-    println!("{} closed-loop runs in {seconds:.2} s", opt.evaluations);
+    emtd3_lab::out!("{} closed-loop runs in {seconds:.2} s", opt.evaluations);
     Ok(())
 }

@@ -317,7 +317,7 @@ fn run() -> Result<(), LabError> {
             Long("policy") => policy_path = Some(parser.value()?.into()),
             Long("out") => out = parser.value()?.into(),
             Long("help") | Short('h') => {
-                println!(
+                emtd3_lab::out!(
                     "usage: pretrained_eval [--json] [--plants N] [--seed S] [--emtd3-plants N] [--policy FILE] [--out DIR]"
                 );
                 return Ok(());
@@ -418,12 +418,12 @@ fn run() -> Result<(), LabError> {
         batch_plants: batch,
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&report).unwrap_or_default());
+        emtd3_lab::out!("{}", serde_json::to_string_pretty(&report).unwrap_or_default());
         return Ok(());
     }
-    println!("policy: {} · machine: {}", report.policy, report.machine);
+    emtd3_lab::out!("policy: {} · machine: {}", report.policy, report.machine);
     for (set, t) in &report.baselines {
-        println!("\n{set} ({} plants): ratio ISE/ISE_optimum, median / p90 / max", t.plants);
+        emtd3_lab::out!("\n{set} ({} plants): ratio ISE/ISE_optimum, median / p90 / max", t.plants);
         let line = |name: &str, m: &BTreeMap<String, Summary>| {
             let cells: Vec<String> = RUNS
                 .iter()
@@ -431,18 +431,18 @@ fn run() -> Result<(), LabError> {
                     m.get(&n.to_string()).map_or("-".into(), |s| format!("{:.3}/{:.3}/{:.2}", s.median, s.p90, s.max))
                 })
                 .collect();
-            println!("  {name:<12} after 1: {:<22} after 3: {:<22} after 10: {}", cells[0], cells[1], cells[2]);
+            emtd3_lab::out!("  {name:<12} after 1: {:<22} after 3: {:<22} after 10: {}", cells[0], cells[1], cells[2]);
         };
         line("pretrained", &t.pretrained);
         line("autotune", &t.autotune);
         line("nelder_mead", &t.nelder_mead);
         if let Some(s) = t.best_rule {
-            println!("  {:<12} {:.3}/{:.3}/{:.2}", "best rule", s.median, s.p90, s.max);
+            emtd3_lab::out!("  {:<12} {:.3}/{:.3}/{:.2}", "best rule", s.median, s.p90, s.max);
         }
         if let Some(s) = t.emtd3_1000 {
-            println!("  {:<12} {:.3}/{:.3}/{:.2} (after 1000 runs)", "emtd3", s.median, s.p90, s.max);
+            emtd3_lab::out!("  {:<12} {:.3}/{:.3}/{:.2} (after 1000 runs)", "emtd3", s.median, s.p90, s.max);
         }
-        println!(
+        emtd3_lab::out!(
             "  pretrained's first run beats the best rule on {:.0} % of plants",
             100.0 * t.beats_best_rule_after_1
         );

@@ -18,6 +18,7 @@ use emtd3_lab::{Case, LabError};
 use pid_plant::{Gains, Trajectory, paper, tuning};
 
 fn main() {
+    emtd3_lab::no_arguments();
     emtd3_lab::exit_on_error(quickstart());
 }
 
@@ -41,18 +42,25 @@ fn quickstart() -> Result<(), LabError> {
     }
     let best_rule = rules.iter().min_by(|a, b| a.2.total_cmp(&b.2)).copied().unwrap_or(rules[0]);
 
-    println!("EMTD3 PID tuning of G(s) = 0.3 e^(-10s) / (25 s^2 + 10 s + 1), Case I, seed 0");
-    println!();
-    println!("{:<32} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
+    emtd3_lab::out!("EMTD3 PID tuning of G(s) = 0.3 e^(-10s) / (25 s^2 + 10 s + 1), Case I, seed 0");
+    emtd3_lab::out!();
+    emtd3_lab::out!("{:<32} {:>8} {:>8} {:>8} {:>10} {:>8}", "", "Kp", "τI", "τD", "ISE", "ratio");
     let row = |name: &str, g: Gains, ise: f64| {
-        println!("{name:<32} {:>8.3} {:>8.3} {:>8.3} {:>10.2} {:>8.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise)
+        emtd3_lab::out!(
+            "{name:<32} {:>8.3} {:>8.3} {:>8.3} {:>10.2} {:>8.4}",
+            g.kp(),
+            g.ti(),
+            g.td(),
+            ise,
+            ise / opt.ise
+        )
     };
     row("EMTD3 (tuned preset)", tuned.gains, tuned.ise);
     row("optimum (grid 0.1 + Nelder-Mead)", opt.gains, opt.ise);
     row(&format!("best classical rule ({})", best_rule.0), best_rule.1, best_rule.2);
     row("EMTD3 (Table II as printed)", paper_preset.gains, paper_preset.ise);
-    println!();
-    println!(
+    emtd3_lab::out!();
+    emtd3_lab::out!(
         "EMTD3: 1000 closed-loop runs in {t_tune:.2} s; the optimum took {} runs in {t_opt:.2} s.",
         opt.evaluations
     );
@@ -72,6 +80,6 @@ fn quickstart() -> Result<(), LabError> {
         "Case I: EMTD3's deterministic policy",
         vec![curve(&tuned, "tuned preset", 0), curve(&paper_preset, "Table II preset", 1)],
     )?;
-    println!("Figures: {}/step_response_{{y,u}}.{{svg,png}}, learning_curve.{{svg,png}}", out.display());
+    emtd3_lab::out!("Figures: {}/step_response_{{y,u}}.{{svg,png}}, learning_curve.{{svg,png}}", out.display());
     Ok(())
 }

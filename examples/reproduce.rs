@@ -64,7 +64,7 @@ fn parse() -> Result<Args, LabError> {
                 a.merge.extend(parser.values()?.map(PathBuf::from));
             }
             Long("help") | Short('h') => {
-                println!(
+                emtd3_lab::out!(
                     "usage: reproduce --case 1|2 [--seeds 20] [--interactions 1000] [--out DIR] [--preset tuned|paper] [--shard i/n] [--merge FILES…]"
                 );
                 std::process::exit(0);
@@ -111,7 +111,7 @@ fn reproduce() -> Result<(), LabError> {
         if args.shard.is_some() {
             let path = args.out.join(format!("partial_{shard}_of_{shards}.json"));
             write_json(&path, &part)?;
-            println!("wrote {} ({} runs); merge the shards with --merge", path.display(), part.records.len());
+            emtd3_lab::out!("wrote {} ({} runs); merge the shards with --merge", path.display(), part.records.len());
             return Ok(());
         }
         part
@@ -120,24 +120,35 @@ fn reproduce() -> Result<(), LabError> {
     write_json(&args.out.join("summary.json"), &s)?;
     outputs(&all, &args.out)?;
     print_table(&s);
-    println!("summary, CSVs and figures in {}", args.out.display());
+    emtd3_lab::out!("summary, CSVs and figures in {}", args.out.display());
     Ok(())
 }
 
 fn print_table(s: &SweepSummary) {
-    println!(
+    emtd3_lab::out!(
         "Case {}: {} seeds × {} interactions, preset {}; optimum ISE {:.3}",
-        s.case, s.seeds, s.interactions, s.preset, s.optimum.ise
+        s.case,
+        s.seeds,
+        s.interactions,
+        s.preset,
+        s.optimum.ise
     );
-    println!(
+    emtd3_lab::out!(
         "{:<14} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9} {:>9}",
-        "method", "median", "p90", "max", "to 5% med", "never", "coverage", "s/run"
+        "method",
+        "median",
+        "p90",
+        "max",
+        "to 5% med",
+        "never",
+        "coverage",
+        "s/run"
     );
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
     for m in METHODS {
         let Some(a) = s.algorithms.get(m) else { continue };
         let r = &a.final_ise_ratio;
-        println!(
+        emtd3_lab::out!(
             "{m:<14} {:>9} {:>9} {:>9} {:>10} {:>8} {:>9} {:>9}",
             f(r.median),
             f(r.p90),
@@ -149,7 +160,7 @@ fn print_table(s: &SweepSummary) {
         );
     }
     for (name, r) in &s.classical_rules {
-        println!("{name:<14} {:>9}   ({:.3})", f(Some(r.ise_ratio)), r.gains);
+        emtd3_lab::out!("{name:<14} {:>9}   ({:.3})", f(Some(r.ise_ratio)), r.gains);
     }
 }
 

@@ -23,6 +23,10 @@ fn run() -> Result<(), LabError> {
             Long("case") => case = parser.value()?.string()?.parse()?,
             Long("out") => out = parser.value()?.into(),
             Long("step") => step = parser.value()?.parse::<f64>()?,
+            Long("help") | Short('h') => {
+                emtd3_lab::out!("usage: step_response [--case 1|2] [--out DIR] [--step GRID_STEP]");
+                return Ok(());
+            }
             _ => return Err(arg.unexpected().into()),
         }
     }
@@ -56,6 +60,6 @@ fn run() -> Result<(), LabError> {
         &Axes::new(&format!("{case}: manipulated variable"), "time (s)", "u"),
         &us,
     )?;
-    println!("wrote {}_{{y,u}}.{{svg,png}}", stem.display());
+    emtd3_lab::out!("wrote {}_{{y,u}}.{{svg,png}}", stem.display());
     Ok(())
 }

@@ -48,7 +48,7 @@ fn run() -> Result<(), LabError> {
             Long("checkpoint-every") => every = parser.value()?.parse()?,
             Long("resume") => resume = Some(parser.value()?.into()),
             Long("help") | Short('h') => {
-                println!(
+                emtd3_lab::out!(
                     "usage: train_family [--interactions N] [--seed S] [--envs E] [--algorithm emtd3|td3|sac] \
                      [--runs-per-episode N] [--actor-lr-end LR] [--out FILE] [--checkpoint FILE [--checkpoint-every N]] [--resume FILE]"
                 );

@@ -176,6 +176,32 @@ pub fn exit_on_error<E: fmt::Display>(result: Result<(), E>) {
     }
 }
 
+/// `println!` for the examples: a closed stdout (`example | head -1`) ends the program quietly
+/// with status 0 instead of a panic on the broken pipe; another write error is one line on
+/// stderr and status 2.
+///
+/// ```
+/// emtd3_lab::out!("{} runs", 20);
+/// ```
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            $crate::stdout_failed(e);
+        }
+    }};
+}
+
+/// What [`out!`] does when stdout fails: exit 0 on a closed pipe, else report and exit 2.
+pub fn stdout_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: writing to stdout: {e}");
+    std::process::exit(2);
+}
+
 /// For an example that takes no arguments: any argument is refused, with exit status 2.
 pub fn no_arguments() {
     if let Some(arg) = std::env::args().nth(1) {

@@ -81,7 +81,7 @@ impl StudyArgs {
                 Long("interactions") => args.interactions = parser.value()?.parse()?,
                 Long("preset") => args.preset = parser.value()?.string()?.parse()?,
                 Long("help") | Short('h') => {
-                    println!(
+                    crate::out!(
                         "usage: case_study_{} [--out DIR] [--seed N] [--interactions N] [--preset tuned|paper]",
                         case.number()
                     );
@@ -128,10 +128,10 @@ pub fn case_study(args: &StudyArgs) -> Result<(), LabError> {
     let runs = [None, Some(Algorithm::Td3)].map(|alg| run(case, args.preset, alg, args.interactions, args.seed));
     let [emtd3, td3] = runs;
     let (emtd3, td3) = (emtd3?, td3?);
-    println!("{case}, preset {}, seed {}, {} interactions", args.preset.name(), args.seed, args.interactions);
-    println!("{:<10} {:>9} {:>9} {:>9} {:>10} {:>9}", "", "Kp", "τI", "τD", "ISE", "ratio");
+    crate::out!("{case}, preset {}, seed {}, {} interactions", args.preset.name(), args.seed, args.interactions);
+    crate::out!("{:<10} {:>9} {:>9} {:>9} {:>10} {:>9}", "", "Kp", "τI", "τD", "ISE", "ratio");
     let row = |name: &str, g: Gains, ise: f64| {
-        println!("{name:<10} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>9.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise)
+        crate::out!("{name:<10} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>9.4}", g.kp(), g.ti(), g.td(), ise, ise / opt.ise)
     };
     row("optimum", opt.gains, opt.ise);
     row("EMTD3", emtd3.gains, emtd3.ise);
@@ -180,6 +180,6 @@ pub fn case_study(args: &StudyArgs) -> Result<(), LabError> {
             r.learning_curve.iter().map(|&(i, ise)| vec![i as f64, ise, ise / opt.ise]),
         )?;
     }
-    println!("figures and CSV in {}", out.display());
+    crate::out!("figures and CSV in {}", out.display());
     Ok(())
 }

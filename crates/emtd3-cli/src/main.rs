@@ -868,7 +868,13 @@ fn fits_json(fits: &[Fit]) -> Vec<serde_json::Value> {
 
 fn print_fits(fits: &[Fit]) {
     for f in fits {
-        out!("{:<12} rmse {:>10.6}  R² {:>8.5}  {}", f.model.name(), f.rmse, f.r_squared, describe(&model_json(&f.model)));
+        out!(
+            "{:<12} rmse {:>10.6}  R² {:>8.5}  {}",
+            f.model.name(),
+            f.rmse,
+            f.r_squared,
+            describe(&model_json(&f.model))
+        );
     }
 }
 
