@@ -334,8 +334,8 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                     path.display(),
                     format!(
                         "the bump test's gain is negative ({} per unit of u): a reverse-acting loop, which the \
-                         tuners do not take; negate the y column, tune that, and run the controller reverse-acting \
-                         (e = y − r)",
+                         tuners do not take; negate the y column (and --setpoint), tune that, and run the controller \
+                         reverse-acting (e = y - r)",
                         num(tf_gain(&tf))
                     ),
                 );
@@ -370,9 +370,9 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                 return fail(
                     flag,
                     text,
-                    "the plant's gain is negative: a reverse-acting loop, which the tuners do not take; tune −G \
-                     (the numerator's sign flipped) with the actuator range flipped (--u-min −U_MAX --u-max \
-                     −U_MIN), and run the controller reverse-acting (e = y − r)",
+                    "the plant's gain is negative: a reverse-acting loop, which the tuners do not take; tune -G \
+                     (the numerator's sign flipped) with the actuator range flipped (--u-min -U_MAX --u-max \
+                     -U_MIN), and run the controller reverse-acting (e = y - r)",
                 );
             }
             (tf, None, None)
