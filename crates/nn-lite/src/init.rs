@@ -3,6 +3,8 @@
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
+use crate::error::{NnError, Result};
+
 /// How a dense layer's weights `W` (`out × in`) and bias `b` are drawn.
 ///
 /// | variant | `W` | `b` |
@@ -26,11 +28,38 @@ pub enum Init {
     KaimingUniform,
     /// Glorot/Xavier uniform.
     XavierUniform,
-    /// Uniform in `±s` for weights and biases (e.g. `3e-3` for a final layer, as in DDPG).
+    /// Uniform in `±s` for weights and biases (e.g. `3e-3` for a final layer, as in DDPG);
+    /// `s` must be finite and in `[0, MAX_UNIFORM_BOUND]`.
     Uniform(f64),
 }
 
 impl Init {
+    /// The largest `s` of [`Init::Uniform`] (10⁶). Far above any useful initial weight, and far
+    /// below the `f64::MAX / 2` at which the width `2s` of the drawn range would overflow.
+    pub const MAX_UNIFORM_BOUND: f64 = 1e6;
+
+    /// Checks `Uniform(s)`: rejects an `s` that is NaN, infinite, negative or above
+    /// [`Init::MAX_UNIFORM_BOUND`] with [`NnError::InvalidConfig`]. The other variants are
+    /// always valid.
+    ///
+    /// ```
+    /// use nn_lite::{Init, NnError};
+    /// assert!(Init::Uniform(3e-3).validate().is_ok());
+    /// assert!(matches!(Init::Uniform(1e308).validate(), Err(NnError::InvalidConfig { .. })));
+    /// ```
+    pub fn validate(self) -> Result<()> {
+        if let Init::Uniform(s) = self
+            && !(s.is_finite() && (0.0..=Self::MAX_UNIFORM_BOUND).contains(&s))
+        {
+            return Err(NnError::InvalidConfig {
+                what: "uniform init bound",
+                value: s,
+                expected: "finite, >= 0 and <= Init::MAX_UNIFORM_BOUND",
+            });
+        }
+        Ok(())
+    }
+
     /// The half-width of the weights' uniform distribution.
     pub fn weight_bound(self, fan_in: usize, fan_out: usize) -> f64 {
         let fi = fan_in.max(1) as f64;
@@ -51,7 +80,8 @@ impl Init {
         }
     }
 
-    /// Fills `w` (`out·in` values) and `b` (`out` values).
+    /// Fills `w` (`out·in` values) and `b` (`out` values). `self` must have passed
+    /// [`Init::validate`] (a range of infinite width panics in `rand`).
     pub(crate) fn fill<R: Rng + ?Sized>(
         self,
         w: &mut [f64],

@@ -71,7 +71,8 @@ impl MlpConfig {
         self.output_init = Some(init);
         self
     }
-    /// At least two widths, all `≥ 1`.
+    /// At least two widths, all `≥ 1`, at most [`MAX_PARAMS`] parameters, and initialisations
+    /// that pass [`Init::validate`]; [`NnError::InvalidConfig`] otherwise.
     pub fn validate(&self) -> Result<()> {
         if self.sizes.len() < 2 {
             return Err(NnError::InvalidConfig {
@@ -95,15 +96,7 @@ impl MlpConfig {
             });
         }
         for init in [Some(self.init), self.output_init].into_iter().flatten() {
-            if let Init::Uniform(s) = init
-                && !(s.is_finite() && s >= 0.0)
-            {
-                return Err(NnError::InvalidConfig {
-                    what: "uniform init bound",
-                    value: s,
-                    expected: "finite and >= 0",
-                });
-            }
+            init.validate()?;
         }
         Ok(())
     }

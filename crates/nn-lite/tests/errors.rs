@@ -89,3 +89,14 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn uniform_init_bound_beyond_the_cap_is_refused() {
+    for s in [1e308, Init::MAX_UNIFORM_BOUND * 2.0, f64::INFINITY, -1.0, f64::NAN] {
+        let r = MlpConfig::new(&[2, 2]).init(Init::Uniform(s)).build(0);
+        assert!(matches!(r, Err(NnError::InvalidConfig { what: "uniform init bound", .. })), "s = {s}");
+        let r = MlpConfig::new(&[2, 2]).output_init(Init::Uniform(s)).build(0);
+        assert!(matches!(r, Err(NnError::InvalidConfig { what: "uniform init bound", .. })), "s = {s}");
+    }
+    assert!(MlpConfig::new(&[2, 2]).init(Init::Uniform(Init::MAX_UNIFORM_BOUND)).build(0).is_ok());
+}
