@@ -18,7 +18,7 @@ use crate::init::Init;
 /// ```
 /// use nn_lite::{Activation, MlpConfig};
 /// let cfg = MlpConfig::new(&[33, 64, 64, 1]).hidden(Activation::Relu);
-/// assert_eq!(cfg.param_count(), 33 * 64 + 64 + 64 * 64 + 64 + 64 + 1);
+/// assert_eq!(cfg.param_count()?, 33 * 64 + 64 + 64 * 64 + 64 + 64 + 1);
 /// let net = cfg.build(7)?;
 /// assert_eq!(net, cfg.build(7)?); // seeded: reproducible
 /// # Ok::<(), nn_lite::NnError>(())
@@ -85,24 +85,26 @@ impl MlpConfig {
             return Err(NnError::InvalidConfig { what: "layer width", value: w as f64, expected: "widths >= 1" });
         }
         // Refuse before allocating: a network too large to hold would abort the process.
-        let count = self.sizes.windows(2).try_fold(0usize, |acc, w| {
-            w[0].checked_mul(w[1]).and_then(|p| p.checked_add(w[1])).and_then(|p| acc.checked_add(p))
-        });
-        if count.is_none_or(|c| c > MAX_PARAMS) {
-            return Err(NnError::InvalidConfig {
-                what: "parameter count",
-                value: self.sizes.iter().map(|&w| w as f64).product(),
-                expected: "at most MAX_PARAMS parameters",
-            });
-        }
+        self.param_count()?;
         for init in [Some(self.init), self.output_init].into_iter().flatten() {
             init.validate()?;
         }
         Ok(())
     }
-    /// Number of parameters.
-    pub fn param_count(&self) -> usize {
-        self.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+    /// Number of parameters; [`NnError::InvalidConfig`] (`"parameter count"`) when it overflows
+    /// `usize` or exceeds [`MAX_PARAMS`].
+    pub fn param_count(&self) -> Result<usize> {
+        let count = self.sizes.windows(2).try_fold(0usize, |acc, w| {
+            w[0].checked_mul(w[1]).and_then(|p| p.checked_add(w[1])).and_then(|p| acc.checked_add(p))
+        });
+        match count {
+            Some(c) if c <= MAX_PARAMS => Ok(c),
+            _ => Err(NnError::InvalidConfig {
+                what: "parameter count",
+                value: self.sizes.iter().map(|&w| w as f64).product(),
+                expected: "at most MAX_PARAMS parameters",
+            }),
+        }
     }
     /// Builds the network from a seed (`ChaCha8Rng::seed_from_u64`).
     pub fn build(&self, seed: u64) -> Result<Mlp> {
@@ -111,7 +113,7 @@ impl MlpConfig {
     /// Builds the network drawing from `rng`.
     pub fn build_with_rng<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Mlp> {
         self.validate()?;
-        let mut params = vec![0.0; self.param_count()];
+        let mut params = vec![0.0; self.param_count()?];
         let layers = self.sizes.len() - 1;
         let mut offset = 0;
         for l in 0..layers {
@@ -550,14 +552,10 @@ impl Mlp {
         }
         let cfg = MlpConfig::new(&state.sizes);
         cfg.validate().map_err(|e| NnError::BadState { reason: e.to_string() })?;
-        if state.params.len() != cfg.param_count() {
+        let expected = cfg.param_count().map_err(|e| NnError::BadState { reason: e.to_string() })?;
+        if state.params.len() != expected {
             return Err(NnError::BadState {
-                reason: format!(
-                    "{} parameters for sizes {:?}, expected {}",
-                    state.params.len(),
-                    state.sizes,
-                    cfg.param_count()
-                ),
+                reason: format!("{} parameters for sizes {:?}, expected {expected}", state.params.len(), state.sizes),
             });
         }
         let net = Self { sizes: state.sizes, hidden: state.hidden, output: state.output, params: state.params };

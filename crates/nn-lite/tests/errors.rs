@@ -100,3 +100,10 @@ fn uniform_init_bound_beyond_the_cap_is_refused() {
     }
     assert!(MlpConfig::new(&[2, 2]).init(Init::Uniform(Init::MAX_UNIFORM_BOUND)).build(0).is_ok());
 }
+
+#[test]
+fn param_count_overflow_is_an_error() {
+    let cfg = MlpConfig::new(&[usize::MAX, 2]);
+    assert!(matches!(cfg.param_count(), Err(NnError::InvalidConfig { what: "parameter count", .. })));
+    assert_eq!(MlpConfig::new(&[3, 4, 1]).param_count().unwrap(), 3 * 4 + 4 + 4 + 1);
+}
