@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::dense;
 use crate::error::{NnError, Result, check_shape};
 use crate::init::Init;
+use crate::mlp::MAX_PARAMS;
 
 /// A dense layer `y = W x + b` with `W` of shape `out × in` (stored row-major, as PyTorch does)
 /// and bias `b` of length `out`. Batched: rows of `X` are samples, `Y = X Wᵀ + 1 bᵀ`.
@@ -21,12 +22,32 @@ use crate::init::Init;
 /// assert_eq!((y[(0, 0)], y[(1, 0)]), (1.5, -1.5));
 /// # Ok::<(), nn_lite::NnError>(())
 /// ```
+///
+/// Deserialising checks what [`Linear::from_parts`] checks (widths `≥ 1`, at most
+/// [`MAX_PARAMS`] parameters, `weight` of `out·in` and `bias` of `out` values).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LinearRepr")]
 pub struct Linear {
     in_dim: usize,
     out_dim: usize,
     weight: Vec<f64>,
     bias: Vec<f64>,
+}
+
+/// The serialised form of [`Linear`], validated on the way in.
+#[derive(Deserialize)]
+struct LinearRepr {
+    in_dim: usize,
+    out_dim: usize,
+    weight: Vec<f64>,
+    bias: Vec<f64>,
+}
+
+impl TryFrom<LinearRepr> for Linear {
+    type Error = NnError;
+    fn try_from(r: LinearRepr) -> Result<Self> {
+        Self::from_parts(r.in_dim, r.out_dim, r.weight, r.bias)
+    }
 }
 
 /// Gradients of a [`Linear`] with the same shapes.
@@ -39,18 +60,23 @@ pub struct LinearGrad {
 }
 
 impl Linear {
-    /// A layer initialised by `init` from `rng`.
+    /// A layer initialised by `init` from `rng`. [`NnError::InvalidConfig`] for a width of 0,
+    /// more than [`MAX_PARAMS`] parameters (refused before allocating) or an `init` that fails
+    /// [`Init::validate`].
     pub fn new<R: Rng + ?Sized>(in_dim: usize, out_dim: usize, init: Init, rng: &mut R) -> Result<Self> {
-        check_dims(in_dim, out_dim)?;
-        let mut layer = Self { in_dim, out_dim, weight: vec![0.0; in_dim * out_dim], bias: vec![0.0; out_dim] };
+        let n_weights = check_dims(in_dim, out_dim)?;
+        init.validate()?;
+        let mut layer = Self { in_dim, out_dim, weight: vec![0.0; n_weights], bias: vec![0.0; out_dim] };
         init.fill(&mut layer.weight, &mut layer.bias, in_dim, out_dim, rng);
         Ok(layer)
     }
 
-    /// A layer from explicit values (`weight` row-major `out × in`).
+    /// A layer from explicit values (`weight` row-major `out × in`). [`NnError::InvalidConfig`]
+    /// for a width of 0 or more than [`MAX_PARAMS`] parameters, [`NnError::Shape`] for a
+    /// `weight` or `bias` of the wrong length.
     pub fn from_parts(in_dim: usize, out_dim: usize, weight: Vec<f64>, bias: Vec<f64>) -> Result<Self> {
-        check_dims(in_dim, out_dim)?;
-        check_shape("Linear weight", weight.len(), 1, in_dim * out_dim, 1)?;
+        let n_weights = check_dims(in_dim, out_dim)?;
+        check_shape("Linear weight", weight.len(), 1, n_weights, 1)?;
         check_shape("Linear bias", bias.len(), 1, out_dim, 1)?;
         Ok(Self { in_dim, out_dim, weight, bias })
     }
@@ -94,7 +120,8 @@ impl Linear {
     }
 
     /// Given the input `x` of the forward pass and `∂L/∂Y`, accumulates `∂L/∂W`, `∂L/∂b` into
-    /// `grad` and writes `∂L/∂X = (∂L/∂Y) W` into `dx` (`B × in`).
+    /// `grad` and writes `∂L/∂X = (∂L/∂Y) W` into `dx` (`B × in`). [`NnError::Shape`] when a
+    /// matrix, `grad.weight` or `grad.bias` does not fit the layer.
     #[track_caller]
     pub fn backward(
         &self,
@@ -107,20 +134,16 @@ impl Linear {
         check_shape("Linear::backward input", b, x.ncols(), b, self.in_dim)?;
         check_shape("Linear::backward d_output", dy.nrows(), dy.ncols(), b, self.out_dim)?;
         check_shape("Linear::backward d_input", dx.nrows(), dx.ncols(), b, self.in_dim)?;
-        check_shape(
-            "Linear::backward grad",
-            grad.weight.len() + grad.bias.len(),
-            1,
-            self.weight.len() + self.out_dim,
-            1,
-        )?;
+        check_shape("Linear::backward grad weight", grad.weight.len(), 1, self.weight.len(), 1)?;
+        check_shape("Linear::backward grad bias", grad.bias.len(), 1, self.out_dim, 1)?;
         let dw = MatMut::from_row_major_slice_mut(&mut grad.weight, self.out_dim, self.in_dim);
         dense::backward(self.weight(), x, dy, Some((dw, &mut grad.bias)), Some(dx));
         Ok(())
     }
 }
 
-fn check_dims(in_dim: usize, out_dim: usize) -> Result<()> {
+/// Widths `≥ 1` and at most [`MAX_PARAMS`] parameters; the number of weights `in·out`.
+fn check_dims(in_dim: usize, out_dim: usize) -> Result<usize> {
     if in_dim == 0 || out_dim == 0 {
         return Err(NnError::InvalidConfig {
             what: "layer width",
@@ -128,5 +151,34 @@ fn check_dims(in_dim: usize, out_dim: usize) -> Result<()> {
             expected: "widths >= 1",
         });
     }
-    Ok(())
+    match in_dim.checked_mul(out_dim) {
+        Some(w) if w.checked_add(out_dim).is_some_and(|p| p <= MAX_PARAMS) => Ok(w),
+        _ => Err(NnError::InvalidConfig {
+            what: "parameter count",
+            value: in_dim as f64 * out_dim as f64 + out_dim as f64,
+            expected: "at most MAX_PARAMS parameters",
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repr(in_dim: usize, out_dim: usize, weight: Vec<f64>, bias: Vec<f64>) -> LinearRepr {
+        LinearRepr { in_dim, out_dim, weight, bias }
+    }
+
+    #[test]
+    fn linear_repr_with_wrong_lengths_or_zero_width_is_refused() {
+        let short = Linear::try_from(repr(2, 1, vec![], vec![]));
+        assert!(matches!(short, Err(NnError::Shape { context: "Linear weight", .. })));
+        let no_bias = Linear::try_from(repr(2, 1, vec![1.0, 2.0], vec![]));
+        assert!(matches!(no_bias, Err(NnError::Shape { context: "Linear bias", .. })));
+        let zero = Linear::try_from(repr(0, 1, vec![], vec![0.0]));
+        assert!(matches!(zero, Err(NnError::InvalidConfig { what: "layer width", .. })));
+        let overflow = Linear::try_from(repr(usize::MAX, 2, vec![], vec![0.0, 0.0]));
+        assert!(matches!(overflow, Err(NnError::InvalidConfig { what: "parameter count", .. })));
+        assert!(Linear::try_from(repr(2, 1, vec![1.0, 2.0], vec![0.5])).is_ok());
+    }
 }

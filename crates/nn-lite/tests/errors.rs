@@ -91,6 +91,45 @@ proptest::proptest! {
 }
 
 #[test]
+fn linear_json_with_wrong_lengths_is_refused() {
+    let err = serde_json::from_str::<Linear>(r#"{"in_dim":2,"out_dim":1,"weight":[],"bias":[]}"#).unwrap_err();
+    assert!(err.to_string().contains("shape mismatch in Linear weight"), "{err}");
+    let err = serde_json::from_str::<Linear>(r#"{"in_dim":0,"out_dim":1,"weight":[],"bias":[0.0]}"#).unwrap_err();
+    assert!(err.to_string().contains("layer width"), "{err}");
+    let layer = Linear::from_parts(2, 1, vec![1.0, -2.0], vec![0.5]).unwrap();
+    let back: Linear = serde_json::from_str(&serde_json::to_string(&layer).unwrap()).unwrap();
+    assert_eq!(back, layer);
+}
+
+#[test]
+fn linear_new_refuses_too_many_parameters_and_bad_init() {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let overflow = Linear::new(usize::MAX, 2, Init::PyTorch, &mut rng);
+    assert!(matches!(overflow, Err(NnError::InvalidConfig { what: "parameter count", .. })));
+    let huge = Linear::new(1 << 20, 1 << 10, Init::PyTorch, &mut rng);
+    assert!(matches!(huge, Err(NnError::InvalidConfig { what: "parameter count", .. })));
+    let wide = Linear::new(2, 2, Init::Uniform(1e308), &mut rng);
+    assert!(matches!(wide, Err(NnError::InvalidConfig { what: "uniform init bound", .. })));
+}
+
+#[test]
+fn linear_backward_checks_each_gradient_length() {
+    let layer = Linear::from_parts(2, 1, vec![1.0, -2.0], vec![0.5]).unwrap();
+    let x = faer::Mat::<f64>::zeros(1, 2);
+    let dy = faer::Mat::<f64>::zeros(1, 1);
+    let mut dx = faer::Mat::<f64>::zeros(1, 2);
+    // Same total length (3) as the layer's, split wrongly.
+    let mut grad = LinearGrad { weight: vec![0.0; 3], bias: vec![] };
+    let r = layer.backward(x.as_ref(), dy.as_ref(), &mut grad, dx.as_mut());
+    assert!(matches!(r, Err(NnError::Shape { context: "Linear::backward grad weight", .. })));
+    let mut grad = LinearGrad { weight: vec![0.0; 2], bias: vec![0.0; 2] };
+    let r = layer.backward(x.as_ref(), dy.as_ref(), &mut grad, dx.as_mut());
+    assert!(matches!(r, Err(NnError::Shape { context: "Linear::backward grad bias", .. })));
+    let mut grad = layer.zero_grad();
+    assert!(layer.backward(x.as_ref(), dy.as_ref(), &mut grad, dx.as_mut()).is_ok());
+}
+
+#[test]
 fn uniform_init_bound_beyond_the_cap_is_refused() {
     for s in [1e308, Init::MAX_UNIFORM_BOUND * 2.0, f64::INFINITY, -1.0, f64::NAN] {
         let r = MlpConfig::new(&[2, 2]).init(Init::Uniform(s)).build(0);
