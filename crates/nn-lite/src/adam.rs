@@ -121,6 +121,11 @@ impl TryFrom<AdamRepr> for Adam {
                 reason: format!("Adam second moment {index} = {} (expected finite and >= 0)", r.v[index]),
             });
         }
+        if r.t > Adam::MAX_STEPS {
+            return Err(NnError::BadState {
+                reason: format!("Adam step count {} (expected at most Adam::MAX_STEPS = {})", r.t, Adam::MAX_STEPS),
+            });
+        }
         Ok(Self { config: r.config, m: r.m, v: r.v, t: r.t })
     }
 }
@@ -132,6 +137,11 @@ impl From<Adam> for AdamRepr {
 }
 
 impl Adam {
+    /// The most steps one state takes (`i32::MAX`): the bias corrections raise `β₁`, `β₂` to the
+    /// power `t` as an `i32`. A deserialised state with more is refused, and [`Adam::step`]
+    /// refuses the step past it.
+    pub const MAX_STEPS: u64 = i32::MAX as u64;
+
     /// State for `n` parameters.
     pub fn new(config: AdamConfig, n: usize) -> Result<Self> {
         config.validate()?;
@@ -164,9 +174,17 @@ impl Adam {
         self.m.is_empty()
     }
 
-    /// One update of `params` with `grads`. Errors on a length mismatch or a non-finite gradient
-    /// (nothing is changed then).
+    /// One update of `params` with `grads`. Errors on a length mismatch ([`NnError::Shape`]), a
+    /// non-finite gradient ([`NnError::NonFinite`]) or when [`Adam::MAX_STEPS`] steps have been
+    /// taken ([`NnError::InvalidConfig`]); nothing is changed then.
     pub fn step(&mut self, params: &mut [f64], grads: &[f64]) -> Result<()> {
+        if self.t >= Self::MAX_STEPS {
+            return Err(NnError::InvalidConfig {
+                what: "Adam step count",
+                value: self.t as f64,
+                expected: "fewer than Adam::MAX_STEPS steps taken",
+            });
+        }
         check_shape("Adam::step params", params.len(), 1, self.m.len(), 1)?;
         check_shape("Adam::step grads", grads.len(), 1, self.m.len(), 1)?;
         // Every gradient finite: an OR over the slice (vectorised; a loop that returns at the
@@ -246,4 +264,19 @@ pub fn polyak_update(target: &mut [f64], online: &[f64], tau: f64) -> Result<()>
         }
     });
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adam_repr_with_step_count_past_max_steps_is_bad_state() {
+        for t in [Adam::MAX_STEPS + 1, u64::MAX] {
+            let r = AdamRepr { config: AdamConfig::default(), m: vec![0.0], v: vec![0.0], t };
+            assert!(matches!(Adam::try_from(r), Err(NnError::BadState { .. })), "t = {t}");
+        }
+        let r = AdamRepr { config: AdamConfig::default(), m: vec![0.0], v: vec![0.0], t: Adam::MAX_STEPS };
+        assert!(Adam::try_from(r).is_ok());
+    }
 }

@@ -146,3 +146,20 @@ fn param_count_overflow_is_an_error() {
     assert!(matches!(cfg.param_count(), Err(NnError::InvalidConfig { what: "parameter count", .. })));
     assert_eq!(MlpConfig::new(&[3, 4, 1]).param_count().unwrap(), 3 * 4 + 4 + 4 + 1);
 }
+
+#[test]
+fn adam_step_count_is_capped() {
+    let opt = Adam::new(AdamConfig::new(0.01), 1).unwrap();
+    let mut v = serde_json::to_value(&opt).unwrap();
+    for t in [u64::MAX, Adam::MAX_STEPS + 1] {
+        v["t"] = serde_json::json!(t);
+        let err = serde_json::from_value::<Adam>(v.clone()).unwrap_err();
+        assert!(err.to_string().contains("Adam step count"), "{err}");
+    }
+    v["t"] = serde_json::json!(Adam::MAX_STEPS);
+    let mut opt: Adam = serde_json::from_value(v).unwrap();
+    let mut p = vec![1.0];
+    let r = opt.step(&mut p, &[0.5]);
+    assert!(matches!(r, Err(NnError::InvalidConfig { what: "Adam step count", .. })));
+    assert_eq!((p[0], opt.steps()), (1.0, Adam::MAX_STEPS), "nothing changed");
+}
