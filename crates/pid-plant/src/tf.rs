@@ -10,7 +10,9 @@ use crate::error::{PlantError, Result};
 /// Coefficients are in **descending powers of `s`**, as in scipy and MATLAB:
 /// `[25.0, 10.0, 1.0]` is `25 s² + 10 s + 1`. Leading zeros of the numerator are dropped (an all-zero one is an error); the
 /// leading denominator coefficient must be non-zero; the function must be proper
-/// (`deg N ≤ deg D`); the dead time `θ` must be finite and `≥ 0`.
+/// (`deg N ≤ deg D`); the dead time `θ` must be finite and `≥ 0`; the order `deg D` must be at
+/// most [`TransferFunction::MAX_ORDER`] ([`PlantError::TooLarge`] otherwise, also when
+/// deserialising).
 ///
 /// ```
 /// use pid_plant::TransferFunction;
@@ -81,8 +83,22 @@ fn check_coefficients(which: &'static str, c: &[f64]) -> Result<()> {
 }
 
 impl TransferFunction {
+    /// The highest order (denominator degree) a transfer function may have: 100. Its
+    /// state-space realisation and discretisation hold `n × n` matrices (and `expm` costs `n³`),
+    /// so a much longer denominator would exhaust memory or time; a polynomial of such a degree
+    /// is numerically meaningless long before.
+    pub const MAX_ORDER: usize = 100;
+
     /// Builds `N(s)/D(s)` from coefficients in descending powers of `s`, with no dead time.
+    /// A denominator of degree above [`TransferFunction::MAX_ORDER`] is [`PlantError::TooLarge`].
     pub fn new(num: &[f64], den: &[f64]) -> Result<Self> {
+        if den.len() > Self::MAX_ORDER + 1 {
+            return Err(PlantError::TooLarge {
+                what: "transfer function order",
+                value: (den.len() - 1) as f64,
+                max: Self::MAX_ORDER,
+            });
+        }
         check_coefficients("numerator", num)?;
         check_coefficients("denominator", den)?;
         if den[0] == 0.0 {

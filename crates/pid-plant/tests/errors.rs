@@ -304,3 +304,20 @@ fn a_model_whose_matrix_norm_overflows_is_refused_not_squared_for_ever() {
     let big = faer::Mat::from_fn(2, 2, |_, _| 1e308);
     assert!(matches!(expm(big.as_ref()), Err(PlantError::InvalidParameter { name: "expm matrix 1-norm", .. })));
 }
+
+#[test]
+fn a_transfer_function_above_max_order_is_refused() {
+    let long = vec![1.0; 60_000];
+    let r = TransferFunction::new(&[1.0], &long);
+    assert!(matches!(
+        r,
+        Err(PlantError::TooLarge { what: "transfer function order", max: TransferFunction::MAX_ORDER, .. })
+    ));
+    let den = vec![1.0; TransferFunction::MAX_ORDER + 2];
+    assert!(matches!(TransferFunction::new(&[1.0], &den), Err(PlantError::TooLarge { .. })));
+    assert!(TransferFunction::new(&[1.0], &den[1..]).is_ok(), "order MAX_ORDER itself is fine");
+    // Deserialising goes through the same check.
+    let json = serde_json::json!({"num": [1.0], "den": long, "dead_time": 0.0});
+    let err = serde_json::from_value::<TransferFunction>(json).unwrap_err();
+    assert!(err.to_string().contains("transfer function order"), "{err}");
+}
