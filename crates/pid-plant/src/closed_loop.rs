@@ -231,7 +231,7 @@ pub const MAX_HORIZON: usize = 1 << 24;
 
 impl<P: Plant> ClosedLoop<P> {
     /// A loop of `horizon` samples. Errors on `horizon = 0` or above [`MAX_HORIZON`], invalid
-    /// options, an invalid sampling interval, or an algebraic loop (a plant with direct
+    /// options ([`PidOptions::validate_for`] at the plant's `Δt`), an invalid sampling interval, or an algebraic loop (a plant with direct
     /// feedthrough and no dead time).
     pub fn new(plant: P, actuator: Saturation, options: PidOptions, setpoint: Profile, horizon: usize) -> Result<Self> {
         if horizon == 0 {
@@ -241,7 +241,7 @@ impl<P: Plant> ClosedLoop<P> {
             return Err(PlantError::TooLarge { what: "horizon (samples)", value: horizon as f64, max: MAX_HORIZON });
         }
         check_dt(plant.dt())?;
-        options.validate()?;
+        options.validate_for(plant.dt())?;
         if plant.direct_feedthrough() {
             return Err(PlantError::AlgebraicLoop);
         }
@@ -254,9 +254,9 @@ impl<P: Plant> ClosedLoop<P> {
         self
     }
 
-    /// Replaces the PID options.
+    /// Replaces the PID options (checked by [`PidOptions::validate_for`] at the plant's `Δt`).
     pub fn with_options(mut self, options: PidOptions) -> Result<Self> {
-        options.validate()?;
+        options.validate_for(self.plant.dt())?;
         self.options = options;
         Ok(self)
     }

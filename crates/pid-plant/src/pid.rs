@@ -39,7 +39,8 @@ pub enum AntiWindup {
     Conditional,
     /// Back-calculation: `I_n ← I_n + (Δt/T_t)(sat(v_n) − v_n)` with tracking time `T_t > 0`.
     ///
-    /// The discrete correction is a contraction only for `T_t > Δt/2`; the usual choice is
+    /// The discrete correction is a contraction only for `T_t > Δt/2`, so a controller or loop
+    /// with `T_t ≤ Δt/2` is refused ([`PidOptions::validate_for`]); the usual choice is
     /// `T_t ≈ √(τI τD)` or `τI`, well above `Δt`.
     BackCalculation {
         /// Tracking time `T_t` in seconds.
@@ -109,6 +110,31 @@ impl PidOptions {
         }
         Ok(())
     }
+
+    /// [`PidOptions::validate`], and that a back-calculation's tracking time exceeds `dt/2`, the
+    /// sampling interval's half (below it the correction overshoots, the integral grows without
+    /// bound and a run ends in NaN): [`PlantError::InvalidParameter`] (`"tracking_time"`)
+    /// otherwise. [`Pid::new`] and [`crate::ClosedLoop::new`] check this.
+    ///
+    /// ```
+    /// use pid_plant::{AntiWindup, PidOptions, PlantError};
+    /// let opts = PidOptions { anti_windup: AntiWindup::BackCalculation { tracking_time: 0.5 }, ..PidOptions::default() };
+    /// assert!(opts.validate_for(0.5).is_ok());
+    /// assert!(matches!(opts.validate_for(1.0), Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
+    /// ```
+    pub fn validate_for(&self, dt: f64) -> Result<()> {
+        self.validate()?;
+        if let AntiWindup::BackCalculation { tracking_time } = self.anti_windup
+            && !(tracking_time > dt / 2.0)
+        {
+            return Err(PlantError::InvalidParameter {
+                name: "tracking_time",
+                value: tracking_time,
+                expected: "a time constant > dt/2 (half the sampling interval)",
+            });
+        }
+        Ok(())
+    }
 }
 
 /// A discrete PID controller with its state.
@@ -149,10 +175,11 @@ pub struct Pid {
 
 impl Pid {
     /// A controller at rest. `limits` are the actuator's (needed by the anti-windup strategies
-    /// other than [`AntiWindup::ClampOnly`]; without limits the output is not clamped).
+    /// other than [`AntiWindup::ClampOnly`]; without limits the output is not clamped). Errors on
+    /// an invalid `dt`, or options that fail [`PidOptions::validate_for`] at this `dt`.
     pub fn new(gains: Gains, options: PidOptions, dt: f64, limits: Option<Saturation>) -> Result<Self> {
         let dt = check_dt(dt)?;
-        options.validate()?;
+        options.validate_for(dt)?;
         if limits.is_none() && options.anti_windup != AntiWindup::ClampOnly {
             return Err(PlantError::InvalidParameter {
                 name: "anti_windup",

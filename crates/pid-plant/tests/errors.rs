@@ -321,3 +321,28 @@ fn a_transfer_function_above_max_order_is_refused() {
     let err = serde_json::from_value::<TransferFunction>(json).unwrap_err();
     assert!(err.to_string().contains("transfer function order"), "{err}");
 }
+
+#[test]
+fn back_calculation_with_tracking_time_at_most_half_dt_is_refused() {
+    let g = Gains::new(1.0, 1.0, 0.0).unwrap();
+    let limits = Some(Saturation::new(-1.0, 1.0).unwrap());
+    let bc = |tracking_time| PidOptions {
+        anti_windup: AntiWindup::BackCalculation { tracking_time },
+        ..PidOptions::default()
+    };
+    for tt in [0.5, 0.25, 1e-9] {
+        let r = Pid::new(g, bc(tt), 1.0, limits);
+        assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })), "T_t = {tt}");
+    }
+    assert!(Pid::new(g, bc(0.500_001), 1.0, limits).is_ok());
+    // The paper's loop has Δt = 1 s: a loop with T_t = Δt/2 is refused, at construction and on
+    // replacing the options.
+    let lp = paper::closed_loop().unwrap();
+    let r = lp.clone().with_options(bc(0.5));
+    assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
+    let plant = DiscretePlant::new(&paper::plant().unwrap(), 1.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let r =
+        ClosedLoop::new(plant, Saturation::new(-20.0, 100.0).unwrap(), bc(0.5), Profile::constant(1.0).unwrap(), 50);
+    assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
+    assert!(lp.with_options(bc(2.0)).is_ok());
+}
