@@ -57,7 +57,10 @@ pub struct NelderMeadResult {
 
 /// Minimises `f` over the box `[lo, hi]` by Nelder–Mead (reflection 1, expansion 2, contraction
 /// ½, shrink ½), projecting every trial point onto the box. The initial simplex is `x0` plus
-/// `step[i]` along each axis (minus, where plus leaves the box). Deterministic.
+/// `step[i]` along each axis (minus, where plus leaves the box). Deterministic. Errors on
+/// lengths that differ, a box that is not finite and ordered ([`PlantError::InvalidGainBox`]),
+/// or a step that is not finite and `> 0` or an `x0` that is not finite
+/// ([`PlantError::InvalidParameter`]).
 ///
 /// ```
 /// use pid_plant::{nelder_mead, NelderMeadOptions};
@@ -85,6 +88,14 @@ pub fn nelder_mead(
     for i in 0..n {
         if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
             return Err(PlantError::InvalidGainBox { dim: i, lo: lo[i], hi: hi[i] });
+        }
+        if !x0[i].is_finite() {
+            // A NaN would pass the projection and every comparison: "converged" at once.
+            return Err(PlantError::InvalidParameter {
+                name: "nelder_mead x0",
+                value: x0[i],
+                expected: "a finite starting point",
+            });
         }
         if !(step[i].is_finite() && step[i] > 0.0) {
             return Err(PlantError::InvalidParameter {

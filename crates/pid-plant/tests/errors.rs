@@ -346,3 +346,16 @@ fn back_calculation_with_tracking_time_at_most_half_dt_is_refused() {
     assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
     assert!(lp.with_options(bc(2.0)).is_ok());
 }
+
+#[test]
+fn nelder_mead_refuses_a_non_finite_start() {
+    let f = |x: &[f64]| x[0] * x[0];
+    for x0 in [f64::NAN, f64::INFINITY] {
+        let r = nelder_mead(f, &[x0], &[0.1], &[-1.0], &[1.0], NelderMeadOptions::default());
+        assert!(matches!(r, Err(PlantError::InvalidParameter { name: "nelder_mead x0", .. })), "x0 = {x0}");
+    }
+    let r = nelder_mead(f, &[0.5], &[f64::NAN], &[-1.0], &[1.0], NelderMeadOptions::default());
+    assert!(matches!(r, Err(PlantError::InvalidParameter { name: "nelder_mead step", .. })));
+    let r = nelder_mead(f, &[0.5], &[0.1], &[f64::NAN], &[1.0], NelderMeadOptions::default());
+    assert!(matches!(r, Err(PlantError::InvalidGainBox { dim: 0, .. })));
+}
