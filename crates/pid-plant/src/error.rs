@@ -18,10 +18,10 @@ pub enum PlantError {
         /// `"numerator"` or `"denominator"`.
         which: &'static str,
     },
-    /// A coefficient was NaN or infinite.
+    /// A coefficient (or a recorded sample) was NaN or infinite.
     #[error("{which} coefficient {index} is not finite: {value}")]
     NonFiniteCoefficient {
-        /// `"numerator"` or `"denominator"`.
+        /// `"numerator"` or `"denominator"`, or the record (`"step response"`, `"step data t"`, …).
         which: &'static str,
         /// Position in the list (descending powers of `s`).
         index: usize,

@@ -57,7 +57,9 @@ impl StepResponse {
 
     /// From uniformly sampled columns `t, u, y` of a bump test: the step is the first change of
     /// `u`; the baseline of `y` is its mean before the step. Needs at least one sample before
-    /// the step and ten after.
+    /// the step and ten after. A NaN or infinite entry of any column is
+    /// [`PlantError::NonFiniteCoefficient`] naming the column (`"step data t"`, `"step data u"`,
+    /// `"step data y"`) and the row.
     ///
     /// ```
     /// use pid_plant::identify::StepResponse;
@@ -75,6 +77,12 @@ impl StepResponse {
         }
         if t.len() < 2 {
             return bad("step data rows", t.len() as f64, "at least 11 rows");
+        }
+        // Before the sampling check: NaN fails every comparison, so a NaN time would pass it.
+        for (which, column) in [("step data t", t), ("step data u", u), ("step data y", y)] {
+            if let Some(index) = column.iter().position(|v| !v.is_finite()) {
+                return Err(PlantError::NonFiniteCoefficient { which, index, value: column[index] });
+            }
         }
         let dt = t[1] - t[0];
         if !(dt.is_finite() && dt > 0.0) {

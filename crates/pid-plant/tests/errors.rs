@@ -359,3 +359,24 @@ fn nelder_mead_refuses_a_non_finite_start() {
     let r = nelder_mead(f, &[0.5], &[0.1], &[f64::NAN], &[1.0], NelderMeadOptions::default());
     assert!(matches!(r, Err(PlantError::InvalidGainBox { dim: 0, .. })));
 }
+
+#[test]
+fn step_data_with_a_non_finite_entry_is_refused_with_its_row() {
+    use pid_plant::identify::StepResponse;
+    let t: Vec<f64> = (0..40).map(|n| n as f64).collect();
+    let u: Vec<f64> = t.iter().map(|&t| if t < 5.0 { 1.0 } else { 1.5 }).collect();
+    let y: Vec<f64> = t.iter().map(|&t| if t < 5.0 { 0.0 } else { 1.0 - (-(t - 5.0) / 4.0).exp() }).collect();
+    assert!(StepResponse::from_samples(&t, &u, &y).is_ok());
+    let mut bad_t = t.clone();
+    bad_t[7] = f64::NAN;
+    let r = StepResponse::from_samples(&bad_t, &u, &y);
+    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data t", index: 7, .. })), "{r:?}");
+    let mut bad_u = u.clone();
+    bad_u[2] = f64::INFINITY;
+    let r = StepResponse::from_samples(&t, &bad_u, &y);
+    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data u", index: 2, .. })), "{r:?}");
+    let mut bad_y = y.clone();
+    bad_y[1] = f64::NAN;
+    let r = StepResponse::from_samples(&t, &u, &bad_y);
+    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data y", index: 1, .. })), "{r:?}");
+}
