@@ -170,6 +170,11 @@ impl TryFrom<UniformReplayRepr> for UniformReplay {
         if r.head >= r.capacity {
             return Err(bad("replay head", r.head, "< capacity"));
         }
+        // The ring wraps only once full: until then the filled slots are 0..len (which `sample`
+        // draws from) and the next one to write is `len`.
+        if r.len < r.capacity && r.head != r.len {
+            return Err(bad("replay head", r.head, "== len while the buffer is not full"));
+        }
         let (n, od, ad) = (r.capacity, r.observation_dim, r.action_dim);
         check_len("UniformReplay observations", n * od, r.observations.len())?;
         check_len("UniformReplay actions", n * ad, r.actions.len())?;
@@ -338,5 +343,37 @@ impl UniformReplay {
             batch.dones[k] = self.dones[i];
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn repr(capacity: usize, len: usize, head: usize) -> UniformReplayRepr {
+        UniformReplayRepr {
+            capacity,
+            observation_dim: 1,
+            action_dim: 1,
+            len,
+            head,
+            observations: vec![0.0; capacity],
+            actions: vec![0.0; capacity],
+            rewards: vec![0.0; capacity],
+            next_observations: vec![0.0; capacity],
+            dones: vec![0.0; capacity],
+        }
+    }
+
+    #[test]
+    fn a_ring_whose_head_is_not_its_length_before_it_is_full_is_refused() {
+        let r = UniformReplay::try_from(repr(10, 3, 7));
+        assert!(matches!(r, Err(RlError::InvalidConfig { what: "replay head", .. })), "{r:?}");
+        let r = UniformReplay::try_from(repr(10, 0, 1));
+        assert!(matches!(r, Err(RlError::InvalidConfig { what: "replay head", .. })), "{r:?}");
+        // What push leaves: head == len until full, then any head.
+        assert!(UniformReplay::try_from(repr(10, 3, 3)).is_ok());
+        assert!(UniformReplay::try_from(repr(10, 10, 7)).is_ok());
+        assert!(UniformReplay::try_from(repr(10, 0, 0)).is_ok());
     }
 }

@@ -52,6 +52,8 @@ fn a_replay_buffer_read_from_a_file_is_checked() {
     };
     assert!(edit("head", 4.into()).is_err(), "head past the capacity would index out of bounds");
     assert!(edit("len", 5.into()).is_err());
+    let err = edit("head", 3.into()).unwrap_err();
+    assert!(err.to_string().contains("replay head"), "a head away from len before the ring is full: {err}");
     assert!(edit("capacity", 0.into()).is_err());
     assert!(edit("rewards", serde_json::json!([0.0, 0.0])).is_err(), "storage of the wrong length");
     assert!(edit("dones", serde_json::json!([0.5, 0.0, 0.0, 0.0])).is_err());
