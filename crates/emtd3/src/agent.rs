@@ -47,6 +47,25 @@ fn descend(update: u64, what: &str, loss: f64, net: &mut Mlp, opt: &mut Adam, gr
     opt.step_mlp(net, grads).map_err(|e| diverged(update, format!("{what}: {e}")))
 }
 
+/// [`RlError::Length`] unless `got == expected`.
+fn check_width(context: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got { Ok(()) } else { Err(RlError::Length { context, expected, got }.into()) }
+}
+
+/// A sampled batch has `b` rows of the agent's widths (`s'` only if `next`, as only then is it
+/// read): once per update, before any row is, as a [`ReplayBuffer`] of its own may fill
+/// [`Batch`]'s public fields short. [`RlError::Length`] otherwise.
+fn check_batch(batch: &Batch, b: usize, od: usize, ad: usize, next: bool) -> Result<()> {
+    check_width("Emtd3::update batch observations", b * od, batch.observations.len())?;
+    check_width("Emtd3::update batch actions", b * ad, batch.actions.len())?;
+    check_width("Emtd3::update batch rewards", b, batch.rewards.len())?;
+    check_width("Emtd3::update batch dones", b, batch.dones.len())?;
+    if next {
+        check_width("Emtd3::update batch next observations", b * od, batch.next_observations.len())?;
+    }
+    Ok(())
+}
+
 /// Writes the rows `[s_b | a_b]` of a critic's input.
 fn stack(obs: &[f64], actions: &[f64], od: usize, ad: usize, out: &mut Vec<f64>) {
     let b = obs.len() / od.max(1);
@@ -527,11 +546,14 @@ impl Emtd3 {
             buffer.sample(b, &mut self.rng, &mut self.s.batch)?;
         }
         self.s.size(b, ad);
+        check_width("Emtd3::update buffer observation_dim", od, buffer.observation_dim())?;
+        check_width("Emtd3::update buffer action_dim", ad, buffer.action_dim())?;
 
         // Lines 14–18: the target y for the Q-values. With γ = 0 it is the reward itself, and
         // neither a' nor the target networks are needed (nor drawn: the random stream differs
         // from γ > 0's).
         if gamma == 0.0 {
+        check_batch(&self.s.batch, b, od, ad, gamma != 0.0)?;
             self.s.y.clear();
             self.s.y.extend_from_slice(&self.s.batch.rewards);
         } else {

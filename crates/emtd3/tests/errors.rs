@@ -106,3 +106,58 @@ fn a_loop_that_cannot_be_closed_or_scored_is_refused_with_its_cause() {
         Err(Emtd3Error::Plant(PlantError::InvalidGain { name: "ti", .. }))
     ));
 }
+
+/// A replay buffer of its own whose batches come out short.
+struct ShortBatches(usize, usize);
+
+impl rl_core::ReplayBuffer for ShortBatches {
+    fn observation_dim(&self) -> usize {
+        self.0
+    }
+    fn action_dim(&self) -> usize {
+        self.1
+    }
+    fn len(&self) -> usize {
+        100
+    }
+    fn capacity(&self) -> usize {
+        100
+    }
+    fn push(&mut self, _: rl_core::Transition<'_>) -> rl_core::Result<()> {
+        Ok(())
+    }
+    fn sample(&self, batch_size: usize, _: &mut dyn rand::Rng, batch: &mut rl_core::Batch) -> rl_core::Result<()> {
+        batch.resize(batch_size, self.0, self.1);
+        batch.actions.truncate(batch_size * self.1 - 1);
+        Ok(())
+    }
+}
+
+#[test]
+fn an_update_checks_the_buffer_widths_and_the_batch_lengths() {
+    use rl_core::{Agent, ReplayBuffer, Transition};
+    for cfg in [Emtd3Config::table_ii_case_i(), Emtd3Config::tuned_for_paper_loop()] {
+        let mut agent = Emtd3::new(cfg, 2, 1, 0).unwrap();
+        // A buffer of other widths than the agent's.
+        let mut wide = rl_core::UniformReplay::new(10, 3, 1).unwrap();
+        let t = Transition {
+            observation: &[0.0; 3],
+            action: &[0.0],
+            reward: 0.0,
+            next_observation: &[0.0; 3],
+            terminated: false,
+        };
+        wide.push(t).unwrap();
+        let r = agent.update(&wide);
+        assert!(
+            matches!(r, Err(RlError::Length { context: "Emtd3::update buffer observation_dim", expected: 2, got: 3 })),
+            "{r:?}"
+        );
+        let narrow = rl_core::UniformReplay::new(10, 2, 2).unwrap();
+        let r = agent.update(&narrow);
+        assert!(matches!(r, Err(RlError::Length { context: "Emtd3::update buffer action_dim", .. })), "{r:?}");
+        // A buffer of the right widths whose batch is one action short.
+        let r = agent.update(&ShortBatches(2, 1));
+        assert!(matches!(r, Err(RlError::Length { context: "Emtd3::update batch actions", .. })), "{r:?}");
+    }
+}
