@@ -16,6 +16,13 @@
 //! ∂L/∂μ_i = ∂L/∂u_i
 //! ∂L/∂ℓ_i = ∂L/∂u_i · σ_i ε_i − ∂L/∂log π        (0 where ℓ is clamped)
 //! ```
+//!
+//! The functions are the crate's own (the agent calls them with lengths and bounds it has
+//! checked), not a public API:
+//!
+//! ```compile_fail
+//! emtd3::policy::squashed_sample(&[0.0], &[0.0], (-20.0, 2.0), &mut [0.0]);
+//! ```
 
 /// `log(1 + e^x)` without overflow.
 #[inline]
@@ -27,9 +34,10 @@ const HALF_LOG_2PI: f64 = 0.918_938_533_204_672_8;
 
 /// One squashed sample: writes `a` and returns `log π(a|s)`.
 ///
-/// `out = [μ_1 … μ_d, ℓ_1 … ℓ_d]`, `eps` and `a` of length `d`.
+/// `out = [μ_1 … μ_d, ℓ_1 … ℓ_d]`, `eps` and `a` of length `d`, and finite `bounds.0 < bounds.1`
+/// (a validated `log_std_bounds`): the caller guarantees both (shorter slices panic).
 #[inline]
-pub fn squashed_sample(out: &[f64], eps: &[f64], bounds: (f64, f64), a: &mut [f64]) -> f64 {
+pub(crate) fn squashed_sample(out: &[f64], eps: &[f64], bounds: (f64, f64), a: &mut [f64]) -> f64 {
     let d = a.len();
     let mut logp = 0.0;
     for i in 0..d {
@@ -43,8 +51,9 @@ pub fn squashed_sample(out: &[f64], eps: &[f64], bounds: (f64, f64), a: &mut [f6
 }
 
 /// The backward pass of [`squashed_sample`]: writes `∂L/∂out` given `∂L/∂a` and `∂L/∂log π`.
+/// Lengths and `bounds` as there (`d_a` of length `d`, `d_out` of `2d`), guaranteed by the caller.
 #[inline]
-pub fn squashed_backward(
+pub(crate) fn squashed_backward(
     out: &[f64],
     eps: &[f64],
     bounds: (f64, f64),
