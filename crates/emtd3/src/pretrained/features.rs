@@ -110,7 +110,11 @@ impl Features {
     }
 
     /// The gains of an action (clamped into the box first) for a plant with these scales.
+    /// [`Emtd3Error::InvalidConfig`] if `self` fails [`Features::validate`] (e.g. a reversed
+    /// range) or the scales are not finite and positive; a non-finite action is
+    /// [`rl_core::RlError::NonFinite`].
     pub fn gains(&self, scales: &BumpScales, action: [f64; 3]) -> Result<Gains> {
+        self.validate()?;
         check_scales(scales)?;
         if let Some(i) = action.iter().position(|a| !a.is_finite()) {
             return Err(rl_core::RlError::NonFinite { context: "pretrained action", index: i, value: action[i] }.into());
@@ -122,14 +126,17 @@ impl Features {
     }
 
     /// The action of gains (the inverse of [`Features::gains`] inside the box; `Kp ≤ 0` maps to
-    /// the box's lowest `Kp`).
-    pub fn action(&self, scales: &BumpScales, gains: Gains) -> [f64; 3] {
+    /// the box's lowest `Kp`). [`Emtd3Error::InvalidConfig`] if `self` fails
+    /// [`Features::validate`] or the scales are not finite and positive.
+    pub fn action(&self, scales: &BumpScales, gains: Gains) -> Result<[f64; 3]> {
+        self.validate()?;
+        check_scales(scales)?;
         let ln = |v: f64, lo: f64| v.max(lo).ln();
-        [
+        Ok([
             ln(gains.kp() * scales.gain, self.kp[0]).min(self.kp[1].ln()),
             ln(gains.ti() / scales.t63, self.ti[0]).min(self.ti[1].ln()),
             (gains.td() / scales.t63).clamp(self.td[0], self.td[1]),
-        ]
+        ])
     }
 
     /// Writes blocks 1 and 2 of the observation (`bump_points + 1` values) into `out`.
@@ -285,7 +292,7 @@ mod tests {
         let g = f.gains(&s, [1.0, -0.5, 0.3]).unwrap();
         assert!((g.kp() - 1f64.exp() / 2.5).abs() < 1e-12 && (g.ti() - 40.0 * (-0.5f64).exp()).abs() < 1e-12);
         assert!((g.td() - 12.0).abs() < 1e-12);
-        let a = f.action(&s, g);
+        let a = f.action(&s, g).unwrap();
         assert!((a[0] - 1.0).abs() < 1e-12 && (a[1] + 0.5).abs() < 1e-12 && (a[2] - 0.3).abs() < 1e-12);
         // Outside the box: clamped.
         let g = f.gains(&s, [100.0, -100.0, 5.0]).unwrap();
@@ -295,6 +302,25 @@ mod tests {
             f.gains(&BumpScales { gain: 0.0, t63: 1.0 }, [0.0; 3]),
             Err(Emtd3Error::InvalidConfig { what: "bump scales", .. })
         ));
+    }
+
+    #[test]
+    fn gains_and_action_refuse_a_reversed_range() {
+        let s = BumpScales { gain: 2.5, t63: 40.0 };
+        let g = Features::default().gains(&s, [0.0; 3]).unwrap();
+        for (bad, name) in [
+            (Features { kp: [10.0, 1.0], ..Features::default() }, "features kp"),
+            (Features { ti: [2.0, 1.0], ..Features::default() }, "features ti"),
+            (Features { td: [1.0, 0.5], ..Features::default() }, "features td"),
+            (Features { td: [0.0, f64::NAN], ..Features::default() }, "features td"),
+        ] {
+            let r = bad.gains(&s, [0.0; 3]);
+            assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what, .. }) if what == name), "gains {name}");
+            let r = bad.action(&s, g);
+            assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what, .. }) if what == name), "action {name}");
+        }
+        let r = Features::default().action(&BumpScales { gain: 1.0, t63: 0.0 }, g);
+        assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "bump scales", .. })));
     }
 
     #[test]
