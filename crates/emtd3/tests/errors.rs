@@ -161,3 +161,19 @@ fn an_update_checks_the_buffer_widths_and_the_batch_lengths() {
         assert!(matches!(r, Err(RlError::Length { context: "Emtd3::update batch actions", .. })), "{r:?}");
     }
 }
+
+#[test]
+fn an_effort_beyond_max_effort_points_is_refused_before_allocating() {
+    use emtd3::pretrained::{Effort, Features, normalised_optimum};
+    use pid_plant::family::{BumpScales, LoopRule, Member};
+    let m = Member::new(2.0, 10.0, 3.0, 2.0, 5.0).unwrap();
+    let test = m.bump_test().unwrap();
+    let scales = BumpScales::of(&test).unwrap();
+    let mut lp = LoopRule::default().closed_loop(&m, &test).unwrap();
+    let huge = Effort { grid: [4096, 4096, 4096], polish: 0 };
+    let r = normalised_optimum(&mut lp, &scales, &Features::default(), huge);
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "effort grid", .. })), "{r:?}");
+    let long = Effort { grid: [2, 2, 2], polish: 2_000_000 };
+    let r = normalised_optimum(&mut lp, &scales, &Features::default(), long);
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "effort polish", .. })), "{r:?}");
+}

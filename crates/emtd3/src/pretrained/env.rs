@@ -81,7 +81,9 @@ pub struct NormalisedOptimum {
 
 /// The ISE-minimal gains of `lp` inside the features' action box, searched in the box's own
 /// (logarithmic) coordinates: a grid run in SIMD batches ([`ClosedLoop::ise_batch`]), then a
-/// bounded Nelder–Mead from its best point with the grid's spacing as the simplex.
+/// bounded Nelder–Mead from its best point with the grid's spacing as the simplex. An `effort`
+/// that fails [`Effort::validate`] (more than [`MAX_EFFORT_POINTS`] grid points, say) is
+/// [`Emtd3Error::InvalidConfig`], refused before anything is allocated.
 ///
 /// ```
 /// use emtd3::pretrained::{normalised_optimum, Effort, Features};
@@ -101,13 +103,8 @@ pub fn normalised_optimum<P: Plant>(
     features: &Features,
     effort: Effort,
 ) -> Result<NormalisedOptimum> {
-    if effort.grid.iter().any(|&n| !(2..=4096).contains(&n)) {
-        return Err(Emtd3Error::InvalidConfig {
-            what: "effort grid",
-            value: 0.0,
-            expected: "2 ..= 4096 points per axis",
-        });
-    }
+    // Before allocating the grid: at most MAX_EFFORT_POINTS points, a bounded polish.
+    effort.validate()?;
     let space = features.action_space()?;
     let (lo, hi) = (space.low().to_vec(), space.high().to_vec());
     let at = |i: usize, k: usize| lo[i] + (hi[i] - lo[i]) * k as f64 / (effort.grid[i] - 1) as f64;
