@@ -163,6 +163,21 @@ fn an_update_checks_the_buffer_widths_and_the_batch_lengths() {
 }
 
 #[test]
+fn a_family_step_with_a_nan_action_is_refused() {
+    use emtd3::pretrained::{FamilyEnv, FamilyEnvConfig};
+    let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();
+    env.reset(3).unwrap();
+    for (i, a) in [[f64::NAN, 0.0, 0.2], [1.0, f64::NEG_INFINITY, 0.2], [1.0, 0.0, f64::NAN]].iter().enumerate() {
+        let r = env.step(a);
+        assert!(
+            matches!(r, Err(RlError::NonFinite { context: "FamilyEnv::step action", index, .. }) if index == i),
+            "{r:?}"
+        );
+    }
+    assert!(env.step(&[1.0, 0.0, 0.2]).is_ok(), "the episode is still at its first run");
+}
+
+#[test]
 fn an_effort_beyond_max_effort_points_is_refused_before_allocating() {
     use emtd3::pretrained::{Effort, Features, normalised_optimum};
     use pid_plant::family::{BumpScales, LoopRule, Member};

@@ -267,7 +267,8 @@ struct Episode {
 ///   ([`normalised_optimum`] with the config's effort);
 /// * observation: [`Features`] (the bump test, the headroom and — with several runs per
 ///   episode — the last run);
-/// * action: `(ln Kp·K̂, ln τI/T̂₆₃, τD/T̂₆₃)` ([`Features::action_space`]);
+/// * action: `(ln Kp·K̂, ln τI/T̂₆₃, τD/T̂₆₃)` ([`Features::action_space`]), clamped into the
+///   box; a NaN or infinite entry is [`RlError::NonFinite`], as in [`crate::PidTuningEnv`];
 /// * reward of run `k` with `ρ_k = min(ISE_k/I_ref, max_ratio)` and `b_k = min(b_{k−1}, ρ_k)`:
 ///   `r₁ = −ln ρ₁`, `r_k = ln(b_{k−1}/b_k)` — so an episode's return is `−ln b_N`, the log ratio
 ///   of the best run, which is what a tuner's answer is; the episode ends (terminated) after
@@ -377,6 +378,10 @@ impl Env for FamilyEnv {
     fn step(&mut self, action: &[f64]) -> rl_core::Result<Step<FamilyInfo>> {
         if action.len() != 3 {
             return Err(RlError::Length { context: "FamilyEnv::step action", expected: 3, got: action.len() });
+        }
+        // Before the clamp, which would move a NaN to the box's low corner.
+        if let Some(index) = action.iter().position(|v| !v.is_finite()) {
+            return Err(RlError::NonFinite { context: "FamilyEnv::step action", index, value: action[index] });
         }
         let ep = self.episode.as_mut().ok_or(RlError::InvalidConfig {
             what: "FamilyEnv::step before reset",
