@@ -60,6 +60,10 @@ impl Algorithm {
 /// The largest learning rate (actor, critic, temperature) a configuration accepts.
 pub const MAX_LEARNING_RATE: f64 = 1.0;
 
+/// The largest minibatch `|B|` a configuration accepts (2¹⁶): an update holds a few `|B| ×`
+/// width matrices, so a larger batch could exhaust memory (or overflow a size) before training.
+pub const MAX_BATCH_SIZE: usize = 1 << 16;
+
 /// The deterministic actor's pre-activation penalty `λ/|B| Σ_i max(|z_i| − z₀, 0)²`, where
 /// `μ_φ2(s) = tanh z(s)` (rlkit's `policy_pre_activation_weight`, with a dead zone).
 ///
@@ -143,7 +147,7 @@ pub struct Emtd3Config {
     pub actor_lr: Schedule,
     /// Adam learning rate of both critics.
     pub critic_lr: f64,
-    /// Minibatch size `|B|`.
+    /// Minibatch size `|B|`, `1 ..= MAX_BATCH_SIZE`.
     pub batch_size: usize,
     /// Replay capacity.
     pub buffer_size: usize,
@@ -255,6 +259,9 @@ impl Emtd3Config {
         }
         if self.buffer_size == 0 {
             return bad("buffer_size", 0.0, ">= 1");
+        }
+        if self.batch_size > MAX_BATCH_SIZE {
+            return bad("batch_size", self.batch_size as f64, "at most MAX_BATCH_SIZE (65536)");
         }
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", self.gamma, "in [0, 1]");

@@ -163,6 +163,14 @@ fn an_update_checks_the_buffer_widths_and_the_batch_lengths() {
 }
 
 #[test]
+fn a_batch_size_above_max_batch_size_is_refused() {
+    let c = Emtd3Config::table_ii_case_i;
+    let r = Emtd3Config { batch_size: MAX_BATCH_SIZE + 1, ..c() }.validate();
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "batch_size", .. })), "{r:?}");
+    assert!(Emtd3Config { batch_size: MAX_BATCH_SIZE, ..c() }.validate().is_ok());
+}
+
+#[test]
 fn a_family_step_with_a_nan_action_is_refused() {
     use emtd3::pretrained::{FamilyEnv, FamilyEnvConfig};
     let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();
