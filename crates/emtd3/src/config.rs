@@ -238,7 +238,10 @@ impl Emtd3Config {
         self
     }
 
-    /// Checks every value's domain.
+    /// Checks every value's domain ([`Emtd3Error::InvalidConfig`] naming the field): learning
+    /// rates in `(0, MAX_LEARNING_RATE]` (a schedule's at its start and its end), `batch_size`
+    /// in `1 ..= MAX_BATCH_SIZE`, a temperature and an exploration noise `≥ 0` at the start and
+    /// the end of their schedules, and the rest as each field says.
     pub fn validate(&self) -> Result<()> {
         let bad = |what, value: f64, expected| Err(Emtd3Error::InvalidConfig { what, value, expected });
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -257,11 +260,11 @@ impl Emtd3Config {
         if self.batch_size == 0 {
             return bad("batch_size", 0.0, ">= 1");
         }
-        if self.buffer_size == 0 {
-            return bad("buffer_size", 0.0, ">= 1");
-        }
         if self.batch_size > MAX_BATCH_SIZE {
             return bad("batch_size", self.batch_size as f64, "at most MAX_BATCH_SIZE (65536)");
+        }
+        if self.buffer_size == 0 {
+            return bad("buffer_size", 0.0, ">= 1");
         }
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", self.gamma, "in [0, 1]");
@@ -284,6 +287,10 @@ impl Emtd3Config {
                 if s.value(0) < 0.0 {
                     return bad("temperature", s.value(0), ">= 0");
                 }
+                // Every schedule is monotone: its start and its end bound it.
+                if s.value(u64::MAX) < 0.0 {
+                    return bad("temperature", s.value(u64::MAX), ">= 0 at the end of its schedule");
+                }
             }
             Temperature::Auto { initial, target_entropy, lr } => {
                 if !pos(initial) {
@@ -302,6 +309,9 @@ impl Emtd3Config {
         self.exploration_noise.validate()?;
         if self.exploration_noise.value(0) < 0.0 {
             return bad("exploration_noise", self.exploration_noise.value(0), ">= 0");
+        }
+        if self.exploration_noise.value(u64::MAX) < 0.0 {
+            return bad("exploration_noise", self.exploration_noise.value(u64::MAX), ">= 0 at the end of its schedule");
         }
         if let Some(&w) = self.hidden.iter().find(|&&w| w == 0) {
             return bad("hidden width", w as f64, ">= 1");

@@ -171,6 +171,18 @@ fn a_batch_size_above_max_batch_size_is_refused() {
 }
 
 #[test]
+fn scheduled_temperatures_and_noises_are_checked_at_their_end() {
+    let c = Emtd3Config::table_ii_case_i;
+    let falling = Schedule::Linear { start: 1.0, end: -0.5, steps: 100 };
+    let r = Emtd3Config { temperature: Temperature::Scheduled(falling), ..c() }.validate();
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "temperature", .. })), "{r:?}");
+    let r = Emtd3Config { exploration_noise: falling, ..c() }.validate();
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "exploration_noise", .. })), "{r:?}");
+    let to_zero = Schedule::Linear { start: 1.0, end: 0.0, steps: 100 };
+    assert!(Emtd3Config { temperature: Temperature::Scheduled(to_zero), ..c() }.validate().is_ok());
+}
+
+#[test]
 fn a_family_step_with_a_nan_action_is_refused() {
     use emtd3::pretrained::{FamilyEnv, FamilyEnvConfig};
     let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();
