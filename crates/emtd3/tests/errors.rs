@@ -183,6 +183,19 @@ fn scheduled_temperatures_and_noises_are_checked_at_their_end() {
 }
 
 #[test]
+fn a_family_trainer_that_could_never_update_is_refused() {
+    use emtd3::pretrained::FamilyTrainingConfig;
+    let mut cfg = FamilyTrainingConfig::one_run(1000);
+    cfg.agent.buffer_size = 64; // below the batch of 128
+    let r = cfg.validate();
+    assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "batch_size", .. })), "{r:?}");
+    cfg.agent.buffer_size = 128;
+    assert!(cfg.validate().is_ok());
+    // The preset's buffer holds a batch even for a short run.
+    assert!(FamilyTrainingConfig::one_run(8).validate().is_ok());
+}
+
+#[test]
 fn a_family_step_with_a_nan_action_is_refused() {
     use emtd3::pretrained::{FamilyEnv, FamilyEnvConfig};
     let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();

@@ -35,14 +35,17 @@ pub struct FamilyTrainingConfig {
 impl FamilyTrainingConfig {
     /// One run per episode (`γ = 0`: the proposal from the bump test alone): EMTD3 with a
     /// warm-up of a tenth of the interactions, learned temperature, hidden layers 128 × 128,
-    /// batches of 128, learning rates 10⁻³, the Polyak-averaged actor answering.
+    /// batches of 128, a replay buffer of `interactions` (at least 128, at most 200 000),
+    /// learning rates 10⁻³, the Polyak-averaged actor answering.
     pub fn one_run(interactions: u64) -> Self {
         let agent = Emtd3Config {
             algorithm: Algorithm::Emtd3 { warmup: interactions / 10, handoff: HandOff::InheritMean },
             actor_lr: rl_core::Schedule::Constant(1e-3),
             critic_lr: 1e-3,
             batch_size: 128,
-            buffer_size: interactions.min(200_000) as usize,
+            // Never below the batch (a buffer that cannot hold one never trains); a buffer as
+            // large as the run never wraps, so its capacity beyond that changes no draw.
+            buffer_size: (interactions.min(200_000) as usize).max(128),
             gamma: 0.0,
             tau: 0.005,
             policy_delay: 2,
@@ -71,7 +74,8 @@ impl FamilyTrainingConfig {
         c
     }
 
-    /// Checks every field (and the agent's and the environment's); the error names it.
+    /// Checks every field (and the agent's and the environment's, and that the agent's
+    /// `batch_size` is at most its `buffer_size`); the error names it.
     pub fn validate(&self) -> Result<()> {
         let runs = self.env.runs_per_episode;
         if runs == 0 || runs > 1000 {
@@ -90,6 +94,14 @@ impl FamilyTrainingConfig {
                 what: "interactions",
                 value: self.interactions as f64,
                 expected: "a positive multiple of envs * runs_per_episode",
+            });
+        }
+        if self.agent.batch_size > self.agent.buffer_size {
+            // The buffer never holds a batch: the trainer would never update.
+            return Err(Emtd3Error::InvalidConfig {
+                what: "batch_size",
+                value: self.agent.batch_size as f64,
+                expected: "at most the agent's buffer_size (the trainer updates once the buffer holds a batch)",
             });
         }
         self.env.validate()?;
