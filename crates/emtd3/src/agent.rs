@@ -248,7 +248,7 @@ pub struct LearnedTemperature {
     pub optimiser: Adam,
 }
 
-/// The agent's counters, in Table I's time.
+/// The agent's counters, in Table I's time. A checkpoint's are at most [`Counters::MAX`] each.
 ///
 /// ```
 /// use emtd3::{Counters, Emtd3, Emtd3Config};
@@ -266,6 +266,12 @@ pub struct Counters {
     pub stochastic_actor_updates: u64,
     /// Gradient steps of `μ_φ2`.
     pub deterministic_actor_updates: u64,
+}
+
+impl Counters {
+    /// The most any counter of a restored checkpoint may be (2⁵³: the time-step is a schedule's
+    /// `f64` argument, exact up to there; far beyond any run, so counting on never overflows).
+    pub const MAX: u64 = 1 << 53;
 }
 
 /// Buffers of one update, sized once (nothing here is part of the agent's state).
@@ -540,20 +546,20 @@ impl Emtd3 {
 
         // Line 13: randomly select a batch B = {(s, a, r, s')} from D (without s' at γ = 0,
         // where nothing reads it: the same draws).
+        check_width("Emtd3::update buffer observation_dim", od, buffer.observation_dim())?;
+        check_width("Emtd3::update buffer action_dim", ad, buffer.action_dim())?;
         if gamma == 0.0 {
             buffer.sample_without_next(b, &mut self.rng, &mut self.s.batch)?;
         } else {
             buffer.sample(b, &mut self.rng, &mut self.s.batch)?;
         }
+        check_batch(&self.s.batch, b, od, ad, gamma != 0.0)?;
         self.s.size(b, ad);
-        check_width("Emtd3::update buffer observation_dim", od, buffer.observation_dim())?;
-        check_width("Emtd3::update buffer action_dim", ad, buffer.action_dim())?;
 
         // Lines 14–18: the target y for the Q-values. With γ = 0 it is the reward itself, and
         // neither a' nor the target networks are needed (nor drawn: the random stream differs
         // from γ > 0's).
         if gamma == 0.0 {
-        check_batch(&self.s.batch, b, od, ad, gamma != 0.0)?;
             self.s.y.clear();
             self.s.y.extend_from_slice(&self.s.batch.rewards);
         } else {
@@ -966,6 +972,10 @@ impl Emtd3 {
         };
         if !consistent {
             return Err(bad_checkpoint("its hand-off flag contradicts its counters and configuration"));
+        }
+        let counts = [c.interactions, c.updates, c.stochastic_actor_updates, c.deterministic_actor_updates];
+        if let Some(&n) = counts.iter().find(|&&n| n > Counters::MAX) {
+            return Err(bad_checkpoint(format!("a counter of {n} (at most Counters::MAX = {})", Counters::MAX)));
         }
         if state.learned_temperature.is_some() != self.learned_temperature.is_some() {
             return Err(bad_checkpoint("the learned temperature does not match the configuration"));

@@ -163,6 +163,26 @@ fn an_update_checks_the_buffer_widths_and_the_batch_lengths() {
 }
 
 #[test]
+fn a_checkpoint_with_a_counter_past_counters_max_is_refused() {
+    use rl_core::Checkpoint;
+    let mut agent = Emtd3::new(Emtd3Config::table_ii_case_i(), 2, 1, 0).unwrap();
+    for edit in [
+        (|c: &mut Counters| c.interactions = u64::MAX) as fn(&mut Counters),
+        |c| c.updates = Counters::MAX + 1,
+        |c| c.stochastic_actor_updates = u64::MAX,
+        |c| c.deterministic_actor_updates = u64::MAX,
+    ] {
+        let mut state = agent.checkpoint();
+        edit(&mut state.counters);
+        let err = Emtd3Error::from(agent.restore(state).unwrap_err());
+        assert!(matches!(err, Emtd3Error::BadCheckpoint(_)), "{err:?}");
+    }
+    let mut state = agent.checkpoint();
+    state.counters.interactions = Counters::MAX;
+    assert!(agent.restore(state).is_ok());
+}
+
+#[test]
 fn a_batch_size_above_max_batch_size_is_refused() {
     let c = Emtd3Config::table_ii_case_i;
     let r = Emtd3Config { batch_size: MAX_BATCH_SIZE + 1, ..c() }.validate();
@@ -193,6 +213,20 @@ fn a_family_trainer_that_could_never_update_is_refused() {
     assert!(cfg.validate().is_ok());
     // The preset's buffer holds a batch even for a short run.
     assert!(FamilyTrainingConfig::one_run(8).validate().is_ok());
+}
+
+#[test]
+fn a_trainer_checkpoint_with_impossible_episode_counts_is_refused() {
+    use emtd3::pretrained::{FamilyTrainer, FamilyTrainingConfig};
+    let t = FamilyTrainer::new(FamilyTrainingConfig { envs: 2, ..FamilyTrainingConfig::one_run(8) }, 0).unwrap();
+    let good = t.checkpoint().unwrap();
+    let mut state = good.clone();
+    state.finished = u64::MAX;
+    assert!(matches!(FamilyTrainer::resume(state), Err(Emtd3Error::BadCheckpoint(_))));
+    let mut state = good.clone();
+    state.episodes[1] = u64::MAX;
+    assert!(matches!(FamilyTrainer::resume(state), Err(Emtd3Error::BadCheckpoint(_))));
+    assert!(FamilyTrainer::resume(good).is_ok());
 }
 
 #[test]

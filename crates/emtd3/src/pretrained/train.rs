@@ -281,6 +281,12 @@ impl FamilyTrainer {
         if state.interactions > state.config.interactions || !state.interactions.is_multiple_of(round) {
             return bad("interactions past the total, or not between episodes");
         }
+        // Each environment finishes at most one episode per round, so both counts are bounded by
+        // the run's length (and counting on cannot overflow).
+        let rounds = state.interactions / state.config.envs as u64;
+        if state.episodes.iter().any(|&k| k - 1 > rounds) || state.finished > state.interactions {
+            return bad("more episodes begun or finished than the interactions so far allow");
+        }
         if state.recent.len() > RECENT || state.recent.iter().any(|r| !(r.is_finite() && *r >= 0.0)) {
             return bad("at most 1000 finite recent ratios expected");
         }
