@@ -111,10 +111,11 @@ impl PidOptions {
         Ok(())
     }
 
-    /// [`PidOptions::validate`], and that a back-calculation's tracking time exceeds `dt/2`, the
-    /// sampling interval's half (below it the correction overshoots, the integral grows without
-    /// bound and a run ends in NaN): [`PlantError::InvalidParameter`] (`"tracking_time"`)
-    /// otherwise. [`Pid::new`] and [`crate::ClosedLoop::new`] check this.
+    /// [`PidOptions::validate`], a valid `dt` ([`PlantError::InvalidSamplingInterval`]), and a
+    /// back-calculation's tracking time above `dt/2`, half the sampling interval (at or below
+    /// it the correction overshoots, the integral grows without bound and a run ends in NaN):
+    /// [`PlantError::InvalidParameter`] (`"tracking_time"`) otherwise. [`Pid::new`],
+    /// [`crate::ClosedLoop::new`] and [`crate::ClosedLoop::with_options`] check this.
     ///
     /// ```
     /// use pid_plant::{AntiWindup, PidOptions, PlantError};
@@ -123,9 +124,10 @@ impl PidOptions {
     /// assert!(matches!(opts.validate_for(1.0), Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
     /// ```
     pub fn validate_for(&self, dt: f64) -> Result<()> {
+        let dt = check_dt(dt)?;
         self.validate()?;
         if let AntiWindup::BackCalculation { tracking_time } = self.anti_windup
-            && !(tracking_time > dt / 2.0)
+            && tracking_time <= dt / 2.0
         {
             return Err(PlantError::InvalidParameter {
                 name: "tracking_time",

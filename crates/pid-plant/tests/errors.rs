@@ -335,6 +335,7 @@ fn back_calculation_with_tracking_time_at_most_half_dt_is_refused() {
         assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })), "T_t = {tt}");
     }
     assert!(Pid::new(g, bc(0.500_001), 1.0, limits).is_ok());
+    assert!(matches!(bc(1.0).validate_for(f64::NAN), Err(PlantError::InvalidSamplingInterval { .. })));
     // The paper's loop has Δt = 1 s: a loop with T_t = Δt/2 is refused, at construction and on
     // replacing the options.
     let lp = paper::closed_loop().unwrap();
