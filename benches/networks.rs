@@ -82,7 +82,7 @@ fn activations(c: &mut Criterion) {
     let mut a = vec![0.0; z.len()];
     g.throughput(Throughput::Elements(z.len() as u64));
     for (name, act) in [("tanh_40x64", nn_lite::Activation::Tanh), ("relu_40x64", nn_lite::Activation::Relu)] {
-        g.bench_function(name, |b| b.iter(|| act.apply_slice(black_box(&z), &mut a)));
+        g.bench_function(name, |b| b.iter(|| act.apply_slice(black_box(&z), &mut a).expect("equal lengths")));
     }
     g.finish();
 }

@@ -55,14 +55,19 @@ pub enum Emtd3Error {
 }
 
 impl From<RlError> for Emtd3Error {
-    /// Unboxes this crate's own errors (and the plant's) that [`rl_core::train`] carried.
+    /// Unboxes this crate's own errors (and the plant's and the networks') that
+    /// [`rl_core::train`] carried, so a caller matches them as [`Emtd3Error::Plant`] or
+    /// [`Emtd3Error::Nn`] whichever layer they came through.
     fn from(e: RlError) -> Self {
         type Boxed = Box<dyn std::error::Error + Send + Sync>;
         let unbox = |inner: Boxed, rewrap: fn(Boxed) -> RlError| match inner.downcast::<Emtd3Error>() {
             Ok(own) => *own,
             Err(other) => match other.downcast::<PlantError>() {
                 Ok(plant) => Emtd3Error::Plant(*plant),
-                Err(other) => Emtd3Error::Rl(rewrap(other)),
+                Err(other) => match other.downcast::<NnError>() {
+                    Ok(nn) => Emtd3Error::Nn(*nn),
+                    Err(other) => Emtd3Error::Rl(rewrap(other)),
+                },
             },
         };
         match e {

@@ -259,3 +259,19 @@ fn an_effort_beyond_max_effort_points_is_refused_before_allocating() {
     let r = normalised_optimum(&mut lp, &scales, &Features::default(), long);
     assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "effort polish", .. })), "{r:?}");
 }
+
+#[test]
+fn a_network_error_carried_through_the_training_loop_is_matched_as_nn() {
+    // A custom agent's NnError, boxed by rl_core, comes out as Emtd3Error::Nn (it stayed
+    // Rl(Agent(..)), unmatchable by its variant).
+    let inner = nn_lite::NnError::InvalidConfig { what: "lr", value: -1.0, expected: "finite and >= 0" };
+    let e = Emtd3Error::from(RlError::Agent(Box::new(inner)));
+    assert!(matches!(e, Emtd3Error::Nn(nn_lite::NnError::InvalidConfig { what: "lr", .. })), "{e:?}");
+    let plant = PlantError::InvalidGain { name: "kp", value: f64::NAN };
+    assert!(matches!(
+        Emtd3Error::from(RlError::Env(Box::new(plant))),
+        Emtd3Error::Plant(PlantError::InvalidGain { .. })
+    ));
+    let other: Box<dyn std::error::Error + Send + Sync> = "another crate's".into();
+    assert!(matches!(Emtd3Error::from(RlError::Agent(other)), Emtd3Error::Rl(RlError::Agent(_))));
+}

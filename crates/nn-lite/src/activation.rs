@@ -42,13 +42,39 @@ impl Activation {
     }
 
     /// `a = σ(z)` element-wise (the variant is matched once, outside the loop; `tanh` is
-    /// [`crate::tanh`], compiled for the machine's vector unit).
-    pub fn apply_slice(self, z: &[f64], a: &mut [f64]) {
+    /// [`crate::tanh`], compiled for the machine's vector unit). Slices of different lengths
+    /// are [`NnError::Shape`](crate::NnError::Shape).
+    ///
+    /// ```
+    /// use nn_lite::Activation;
+    /// let mut a = [0.0; 3];
+    /// Activation::Relu.apply_slice(&[-1.0, 0.5, 2.0], &mut a)?;
+    /// assert_eq!(a, [0.0, 0.5, 2.0]);
+    /// assert!(Activation::Tanh.apply_slice(&[1.0; 4], &mut a).is_err());
+    /// # Ok::<(), nn_lite::NnError>(())
+    /// ```
+    pub fn apply_slice(self, z: &[f64], a: &mut [f64]) -> crate::Result<()> {
+        crate::error::check_shape("Activation::apply_slice output", a.len(), 1, z.len(), 1)?;
+        self.apply_into(z, a);
+        Ok(())
+    }
+
+    /// [`Activation::apply_slice`] on slices of one length (the layers' own call).
+    pub(crate) fn apply_into(self, z: &[f64], a: &mut [f64]) {
         crate::dense::arch().dispatch(Apply { kind: self, z, a });
     }
 
-    /// `d ← d ⊙ σ'(z)` element-wise, given `z` and `a = σ(z)`.
-    pub fn backward_slice(self, z: &[f64], a: &[f64], d: &mut [f64]) {
+    /// `d ← d ⊙ σ'(z)` element-wise, given `z` and `a = σ(z)`; slices of different lengths are
+    /// [`NnError::Shape`](crate::NnError::Shape).
+    pub fn backward_slice(self, z: &[f64], a: &[f64], d: &mut [f64]) -> crate::Result<()> {
+        crate::error::check_shape("Activation::backward_slice z", z.len(), 1, d.len(), 1)?;
+        crate::error::check_shape("Activation::backward_slice a", a.len(), 1, d.len(), 1)?;
+        self.backward_into(z, a, d);
+        Ok(())
+    }
+
+    /// [`Activation::backward_slice`] on slices of one length (the layers' own call).
+    pub(crate) fn backward_into(self, z: &[f64], a: &[f64], d: &mut [f64]) {
         if self != Activation::Identity {
             crate::dense::arch().dispatch(Grad { kind: self, z, a, d });
         }

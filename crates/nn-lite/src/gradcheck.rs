@@ -1,6 +1,6 @@
 //! Central finite differences against an analytic gradient.
 
-use crate::error::{Result, check_shape};
+use crate::error::{NnError, Result, check_shape};
 
 /// The worst disagreement found by [`gradcheck`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,6 +35,13 @@ pub fn gradcheck(
     floor: f64,
 ) -> Result<GradCheck> {
     check_shape("gradcheck", analytic.len(), 1, x.len(), 1)?;
+    if !(h.is_finite() && h > 0.0) {
+        return Err(NnError::InvalidConfig { what: "gradcheck h", value: h, expected: "finite and > 0" });
+    }
+    if !(floor.is_finite() && floor > 0.0) {
+        // A zero floor divides 0 by 0 where both gradients vanish.
+        return Err(NnError::InvalidConfig { what: "gradcheck floor", value: floor, expected: "finite and > 0" });
+    }
     let mut probe = x.to_vec();
     let mut worst = GradCheck { max_rel_error: 0.0, worst_index: 0, analytic: 0.0, numeric: 0.0 };
     for k in 0..x.len() {

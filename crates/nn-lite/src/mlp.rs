@@ -342,7 +342,7 @@ impl Mlp {
             let input = if l == 0 { ws.input.as_slice() } else { prev[l - 1].as_slice() };
             let x_l = MatRef::from_row_major_slice(input, batch, i);
             dense::forward(w, b, x_l, MatMut::from_row_major_slice_mut(&mut ws.z[l], batch, o));
-            self.activation(l).apply_slice(&ws.z[l], &mut rest[0]);
+            self.activation(l).apply_into(&ws.z[l], &mut rest[0]);
         }
         ws.ready = true;
         let out = self.output_dim();
@@ -448,7 +448,7 @@ impl Mlp {
                 ws.delta[r * out + c] = d_out[(r, c)];
             }
         }
-        self.activation(layers - 1).backward_slice(&ws.z[layers - 1], &ws.a[layers - 1], &mut ws.delta[..batch * out]);
+        self.activation(layers - 1).backward_into(&ws.z[layers - 1], &ws.a[layers - 1], &mut ws.delta[..batch * out]);
         for l in (0..layers).rev() {
             let (i, o) = (self.sizes[l], self.sizes[l + 1]);
             let (w, _) = self.layer(l);
@@ -470,7 +470,7 @@ impl Mlp {
             dense::backward(w_dx, x_l, delta, g, dx);
             if l > 0 {
                 // Δ_{l−1} = (Δ_l W_l) ⊙ σ'(z_{l−1})
-                self.activation(l - 1).backward_slice(&ws.z[l - 1], &ws.a[l - 1], &mut ws.delta_prev[..batch * i]);
+                self.activation(l - 1).backward_into(&ws.z[l - 1], &ws.a[l - 1], &mut ws.delta_prev[..batch * i]);
             }
             core::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }

@@ -163,3 +163,30 @@ fn adam_step_count_is_capped() {
     assert!(matches!(r, Err(NnError::InvalidConfig { what: "Adam step count", .. })));
     assert_eq!((p[0], opt.steps()), (1.0, Adam::MAX_STEPS), "nothing changed");
 }
+
+#[test]
+fn element_wise_activations_refuse_slices_of_other_lengths() {
+    // A tanh over 4 inputs into 3 outputs once filled the 3 from the 4 without a word.
+    let mut a = [0.0; 3];
+    for act in [Activation::Identity, Activation::Relu, Activation::Tanh, Activation::Sigmoid] {
+        assert!(matches!(act.apply_slice(&[0.5; 4], &mut a), Err(NnError::Shape { .. })), "{act:?}");
+        let mut d = [1.0; 3];
+        assert!(matches!(act.backward_slice(&[0.5; 3], &[0.5; 2], &mut d), Err(NnError::Shape { .. })));
+        assert!(matches!(act.backward_slice(&[0.5; 4], &[0.5; 3], &mut d), Err(NnError::Shape { .. })));
+        act.apply_slice(&[0.5; 3], &mut a).unwrap();
+        assert_eq!(a[0].to_bits(), act.apply(0.5).to_bits(), "{act:?}");
+    }
+}
+
+#[test]
+fn gradcheck_refuses_a_step_or_floor_that_makes_its_answer_nan() {
+    let f = |x: &[f64]| x[0] * x[0];
+    for h in [0.0, -1e-5, f64::NAN, f64::INFINITY] {
+        let r = gradcheck(f, &[1.0], &[2.0], h, 1e-4);
+        assert!(matches!(r, Err(NnError::InvalidConfig { what: "gradcheck h", .. })), "{h}");
+    }
+    // At x = 0 both gradients vanish: a zero floor made the error 0/0.
+    let r = gradcheck(f, &[0.0], &[0.0], 1e-5, 0.0);
+    assert!(matches!(r, Err(NnError::InvalidConfig { what: "gradcheck floor", .. })));
+    assert!(gradcheck(f, &[0.0], &[0.0], 1e-5, 1e-8).unwrap().max_rel_error < 1e-6);
+}

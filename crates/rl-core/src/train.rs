@@ -103,9 +103,10 @@ pub struct TrainReport<I> {
 }
 
 impl<I> TrainReport<I> {
-    /// The executed action of interaction `t`.
-    pub fn action(&self, t: usize) -> &[f64] {
-        &self.actions[t * self.action_dim..(t + 1) * self.action_dim]
+    /// The executed action of interaction `t`; `None` past the last interaction.
+    pub fn action(&self, t: usize) -> Option<&[f64]> {
+        let start = t.checked_mul(self.action_dim)?;
+        self.actions.get(start..start.checked_add(self.action_dim)?)
     }
 }
 
@@ -214,11 +215,14 @@ pub fn train<E: Env, A: Agent + ?Sized>(
             value: n as f64,
             expected: "at most MAX_INTERACTIONS x action entries (the report records every one)",
         })?;
+    // Reserved up to a million interactions; a longer run's record grows as it goes (a
+    // reservation of MAX_INTERACTIONS entries up front is gigabytes before the first step).
+    let reserve = cap.min(1 << 20);
     let mut report = TrainReport {
-        rewards: Vec::with_capacity(cap),
-        actions: Vec::with_capacity(cap * act_dim),
+        rewards: Vec::with_capacity(reserve),
+        actions: Vec::with_capacity(reserve * act_dim),
         action_dim: act_dim,
-        infos: Vec::with_capacity(cap),
+        infos: Vec::with_capacity(reserve),
         evaluations: Vec::new(),
         updates: Vec::new(),
         episodes: 0,

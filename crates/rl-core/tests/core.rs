@@ -219,6 +219,9 @@ fn the_loop_keeps_its_time_convention() {
     assert_eq!(agent.updated_after, vec![4, 4, 6, 6, 8, 8, 10, 10]);
     assert_eq!(r.episodes, 2);
     assert!(r.actions.iter().all(|&a| a == 1.0));
+    // One action a step, and none past the last (it sliced out of bounds).
+    assert_eq!(r.action(9), Some(&[1.0][..]));
+    assert_eq!((r.action(10), r.action(usize::MAX)), (None, None));
 }
 
 #[test]
