@@ -95,7 +95,7 @@ impl CoupledTanks {
             dt,
             substeps,
             h: [0.0; 2],
-            pipe: DeadTime::new(delay_samples),
+            pipe: DeadTime::new(delay_samples)?,
             delay: delay_samples,
         })
     }
@@ -111,7 +111,7 @@ impl CoupledTanks {
             dt: 2.0,
             substeps: 20,
             h: [0.0; 2],
-            pipe: DeadTime::new(2),
+            pipe: DeadTime::new(2).unwrap_or_else(|_| unreachable!("a 2-sample delay is valid")),
             delay: 2,
         }
     }

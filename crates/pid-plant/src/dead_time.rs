@@ -1,5 +1,7 @@
 //! An integer-sample delay line.
 
+use crate::error::{PlantError, Result};
+
 /// A ring buffer that delays a signal by exactly `d` samples, starting from zeros.
 ///
 /// `shift(u_n)` stores `u_n` and returns `u_{n−d}` (0 for `n < d`); with `d = 0` it returns its
@@ -7,22 +9,32 @@
 /// feedthrough needs to compute `y_n`.
 ///
 /// ```
-/// let mut line = pid_plant::DeadTime::new(2);
+/// let mut line = pid_plant::DeadTime::new(2)?;
 /// assert_eq!(line.shift(1.0), 0.0);
 /// assert_eq!(line.shift(2.0), 0.0);
 /// assert_eq!(line.shift(3.0), 1.0);
 /// assert_eq!(line.peek(), 2.0);
+/// assert!(pid_plant::DeadTime::new(pid_plant::MAX_DELAY_SAMPLES + 1).is_err());
+/// # Ok::<(), pid_plant::PlantError>(())
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct DeadTime {
     buf: Vec<f64>,
     head: usize,
 }
 
 impl DeadTime {
-    /// A delay of `d` samples, at rest.
-    pub fn new(d: usize) -> Self {
-        Self { buf: vec![0.0; d], head: 0 }
+    /// A delay of `d` samples, at rest; above [`MAX_DELAY_SAMPLES`](crate::MAX_DELAY_SAMPLES)
+    /// it is [`PlantError::TooLarge`] (before anything is allocated). `Default` is no delay.
+    pub fn new(d: usize) -> Result<Self> {
+        if d > crate::MAX_DELAY_SAMPLES {
+            return Err(PlantError::TooLarge {
+                what: "delay (samples)",
+                value: d as f64,
+                max: crate::MAX_DELAY_SAMPLES,
+            });
+        }
+        Ok(Self { buf: vec![0.0; d], head: 0 })
     }
 
     /// The delay `d` in samples.

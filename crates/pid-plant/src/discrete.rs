@@ -176,7 +176,7 @@ impl DiscretePlant {
                 max: MAX_DELAY_SAMPLES,
             });
         }
-        Ok(Self { n, a, b, c, d, delay, dt, x: vec![0.0; n], tmp: vec![0.0; n], line: DeadTime::new(delay) })
+        Ok(Self { n, a, b, c, d, delay, dt, x: vec![0.0; n], tmp: vec![0.0; n], line: DeadTime::new(delay)? })
     }
 
     /// Number of states.
@@ -258,7 +258,7 @@ impl DiscretePlant {
         let mut k = Fixed::<N>::new(self);
         let feedthrough = self.d != 0.0;
         // The delay line as a local for the loop (an empty line allocates nothing).
-        let mut line = core::mem::replace(&mut self.line, DeadTime::new(0));
+        let mut line = core::mem::take(&mut self.line);
         for n in 0..samples {
             // With feedthrough, y_n sees the input already on its way, u_{n−d}.
             let w_known = if feedthrough { line.peek() } else { 0.0 };

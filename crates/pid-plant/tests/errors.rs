@@ -187,6 +187,9 @@ fn tuning_rule_errors() {
 
 #[test]
 fn sizes_are_refused_before_anything_is_allocated() {
+    // A delay line of 2⁴⁰ samples is 8 TiB: refused, as the plants' own delays are.
+    assert!(matches!(DeadTime::new(1 << 40), Err(PlantError::TooLarge { what: "delay (samples)", .. })));
+    assert_eq!(DeadTime::new(MAX_DELAY_SAMPLES).unwrap().delay(), MAX_DELAY_SAMPLES);
     // A dead time of 1e12 s at Δt = 0.1 would be 1e13 delay slots: an abort, not an error.
     let g = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap().with_dead_time(1e12).unwrap();
     for rounding in [DelayRounding::Exact, DelayRounding::Nearest] {

@@ -21,7 +21,7 @@ proptest! {
 
     #[test]
     fn delay_line_reproduces_the_input_d_samples_later(d in 0usize..40, xs in proptest::collection::vec(-1e6f64..1e6, 0..200)) {
-        let mut line = DeadTime::new(d);
+        let mut line = DeadTime::new(d).unwrap();
         for (n, &x) in xs.iter().enumerate() {
             let out = line.shift(x);
             prop_assert_eq!(out, if n >= d { xs[n - d] } else { 0.0 });
