@@ -348,6 +348,15 @@ impl Emtd3 {
                 expected: ">= 1",
             });
         }
+        // The critics' input is both: its width must not overflow (the networks' own parameter
+        // cap then refuses any width too large to allocate).
+        if observation_dim.checked_add(action_dim).is_none() || action_dim.checked_mul(2).is_none() {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "observation_dim + action_dim",
+                value: observation_dim as f64 + action_dim as f64,
+                expected: "a width that fits in usize",
+            });
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (od, ad) = (observation_dim, action_dim);
         let critic = MlpConfig::new(&sizes(od + ad, &cfg.hidden, 1)).hidden(cfg.critic_activation);
