@@ -94,7 +94,8 @@ pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::Gains;
 pub use metrics::Metrics;
 pub use optimum::{
-    Grid, MAX_GRID_POINTS, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch, find_optimum, nelder_mead,
+    Grid, MAX_GRID_POINTS, MAX_NELDER_MEAD_DIM, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch,
+    find_optimum, nelder_mead,
 };
 pub use pid::{AntiWindup, DerivativeOn, IntegralSum, Pid, PidOptions};
 pub use plant::{Feedback, MeasurementNoise, Plant};

@@ -55,12 +55,17 @@ pub struct NelderMeadResult {
     pub converged: bool,
 }
 
+/// The most dimensions [`nelder_mead`] takes: its simplex is `n + 1` points of `n` coordinates
+/// (4096 dimensions: 128 MiB), and its budget of evaluations grows with `n` too.
+pub const MAX_NELDER_MEAD_DIM: usize = 1 << 12;
+
 /// Minimises `f` over the box `[lo, hi]` by Nelder–Mead (reflection 1, expansion 2, contraction
 /// ½, shrink ½), projecting every trial point onto the box. The initial simplex is `x0` plus
 /// `step[i]` along each axis (minus, where plus leaves the box). Deterministic. Errors on
 /// lengths that differ, a box that is not finite and ordered ([`PlantError::InvalidGainBox`]),
 /// or a step that is not finite and `> 0` or an `x0` that is not finite
-/// ([`PlantError::InvalidParameter`]).
+/// ([`PlantError::InvalidParameter`]), and on more than [`MAX_NELDER_MEAD_DIM`] dimensions
+/// ([`PlantError::TooLarge`]: the simplex holds `n + 1` points of `n`).
 ///
 /// ```
 /// use pid_plant::{nelder_mead, NelderMeadOptions};
@@ -84,6 +89,9 @@ pub fn nelder_mead(
             value: n as f64,
             expected: "x0, step, lo, hi of one non-zero length",
         });
+    }
+    if n > MAX_NELDER_MEAD_DIM {
+        return Err(PlantError::TooLarge { what: "nelder_mead dimension", value: n as f64, max: MAX_NELDER_MEAD_DIM });
     }
     for i in 0..n {
         if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {

@@ -187,6 +187,11 @@ fn tuning_rule_errors() {
 
 #[test]
 fn sizes_are_refused_before_anything_is_allocated() {
+    // A simplex of 10⁵ dimensions is 80 GB: refused.
+    let n = MAX_NELDER_MEAD_DIM + 1;
+    let (x0, step, lo, hi) = (vec![0.0; n], vec![0.1; n], vec![-1.0; n], vec![1.0; n]);
+    let r = nelder_mead(|_| 0.0, &x0, &step, &lo, &hi, NelderMeadOptions::default());
+    assert!(matches!(r, Err(PlantError::TooLarge { what: "nelder_mead dimension", .. })));
     // A delay line of 2⁴⁰ samples is 8 TiB: refused, as the plants' own delays are.
     assert!(matches!(DeadTime::new(1 << 40), Err(PlantError::TooLarge { what: "delay (samples)", .. })));
     assert_eq!(DeadTime::new(MAX_DELAY_SAMPLES).unwrap().delay(), MAX_DELAY_SAMPLES);
