@@ -191,6 +191,15 @@ impl Features {
         }
         let y_sp = lp.setpoint().final_value();
         let u_max = lp.actuator().max().abs().max(lp.actuator().min().abs());
+        if !(y_sp > 0.0 && u_max > 0.0 && scales.t63 > 0.0) {
+            // The block is in units of y_sp, u_max and T̂₆₃: a zero one would write NaN.
+            return Err(pid_plant::PlantError::InvalidParameter {
+                name: "run block scale",
+                value: if y_sp > 0.0 { u_max.min(scales.t63) } else { y_sp },
+                expected: "a setpoint above rest, an actuator reaching past 0 and a bump-test T63 > 0",
+            }
+            .into());
+        }
         let span = lp.dt() * lp.horizon() as f64;
         // A run that diverged stopped early: the missing samples count as the last one.
         let pad = |v: &[f64], scale: f64, out: &mut [f64]| {
@@ -283,6 +292,44 @@ mod tests {
         // Past the record: its last value.
         window_means(&[1.0, 3.0], 1.0, 4.0, &mut out[..2]);
         assert!((out[0] - 2.5).abs() < 1e-12 && (out[1] - 3.0).abs() < 1e-12, "{out:?}"); // [0,2]: (2 + 3)/2
+    }
+
+    #[test]
+    fn a_run_block_in_units_of_zero_is_refused_not_nan() {
+        use pid_plant::{
+            DelayRounding, DiscretePlant, Discretisation, PidOptions, PlantError, Profile, Saturation, paper,
+        };
+        let f = Features::default();
+        let plant =
+            DiscretePlant::new(&paper::plant().unwrap(), 1.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let at_rest = |y_sp| {
+            ClosedLoop::new(
+                plant.clone(),
+                Saturation::new(-20.0, 100.0).unwrap(),
+                PidOptions::default(),
+                Profile::constant(y_sp).unwrap(),
+                200,
+            )
+            .unwrap()
+        };
+        let mut traj = Trajectory::with_capacity(200);
+        let g = Gains::new(1.0, 10.0, 0.0).unwrap();
+        let mut out = vec![0.0; 2 * f.run_points + 8];
+        let s = BumpScales { gain: 0.3, t63: 20.0 };
+        let (last, best) = (([1.0, 10.0, 0.0], 900.0), ([1.0, 10.0, 0.0], 900.0));
+        let mut zero = at_rest(0.0);
+        zero.simulate(g, &mut traj).unwrap();
+        let r = f.run_block(&zero, &traj, &s, last, best, &mut out);
+        assert!(
+            matches!(r, Err(Emtd3Error::Plant(PlantError::InvalidParameter { name: "run block scale", .. }))),
+            "{r:?}"
+        );
+        let r = f.run_block(&zero, &traj, &BumpScales { gain: 0.3, t63: 0.0 }, last, best, &mut out);
+        assert!(r.is_err());
+        let mut lp = at_rest(7.5);
+        lp.simulate(g, &mut traj).unwrap();
+        f.run_block(&lp, &traj, &s, last, best, &mut out).unwrap();
+        assert!(out.iter().all(|v| v.is_finite()), "{out:?}");
     }
 
     #[test]
