@@ -15,14 +15,9 @@
 
 mod tf_parse;
 
-/// `println!` that ends quietly when stdout is closed (`emtd3 step ... | head`), instead of
-/// panicking on a broken pipe.
-macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
-}
+// `println!` that ends quietly (status 0) when stdout is closed (`emtd3 step ... | head`)
+// instead of panicking on the broken pipe, and reports any other write error (status 2).
+use emtd3_lab::out;
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -37,7 +32,7 @@ use pid_plant::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
 use pid_plant::{
     AutotuneOptions, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, Grid, MAX_HORIZON,
     Metrics, OptimumSearch, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction, autotune,
-    benchmark::residence_time, benchmark::sampling, best_of, find_optimum, search_loop,
+    benchmark::residence_time, benchmark::sampling_for, best_of, find_optimum, search_loop,
 };
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
@@ -53,9 +48,10 @@ use serde_json::json;
 /// step at t = 0. ISE and IAE are sums over the samples (Σ e², Σ |e|;
 /// times Δt they are the integrals), ITAE is Σ t|e| with t in seconds.
 ///
-/// Without --dt and --samples the loop samples at T/40 for twenty residence times T (T: the
-/// sum of the plant's lags and dead time less its zeros' leads), the rule of the benchmark
-/// batch; give both for your controller's sampling. The plant must be direct-acting (positive
+/// Without --dt and --samples the loop samples at T/40 for twenty time scales T (T: the sum of
+/// the plant's lags and dead time less its zeros' leads, or of its poles' 1/|p| for a lightly
+/// damped or unstable plant), the rule of the benchmark batch; give both for your controller's
+/// sampling. The plant must be direct-acting (positive
 /// gain); for a reverse-acting one tune −G and run the controller reverse-acting.
 #[derive(Parser)]
 #[command(name = "emtd3", version, about)]
@@ -68,7 +64,8 @@ struct Cli {
 #[derive(Args, Clone)]
 struct LoopArgs {
     /// The plant as "NUM/DEN", polynomials in s: "0.3/(25s^2+10s+1)", "(1-0.5s)/(s+1)^3"
-    /// (dead time apart, with --delay). A negative gain is a reverse-acting loop: see --help.
+    /// (dead time apart, with --delay). A negative gain is a reverse-acting loop: see `emtd3
+    /// --help`.
     #[arg(long, value_name = "NUM/DEN", allow_hyphen_values = true)]
     tf: Option<String>,
     /// Numerator coefficients, highest power first (with --den instead of --tf).
@@ -87,11 +84,11 @@ struct LoopArgs {
     #[arg(long, value_name = "FILE.csv")]
     step_data: Option<PathBuf>,
     /// Sampling interval in seconds [default: the bump test's with --step-data, else T/40,
-    /// shortened so that the dead time is a whole number of samples; T is the plant's average
-    /// residence time].
+    /// shortened so that the dead time is a whole number of samples; T is the plant's time
+    /// scale, see `emtd3 --help`].
     #[arg(long, allow_negative_numbers = true)]
     dt: Option<f64>,
-    /// Closed-loop run length in samples [default: 20 T / Δt, twenty residence times].
+    /// Closed-loop run length in samples [default: 20 T / Δt, twenty time scales].
     #[arg(long, allow_negative_numbers = true)]
     samples: Option<usize>,
     /// Setpoint step from rest [default: 1].
@@ -103,7 +100,7 @@ struct LoopArgs {
     /// Upper actuator limit (default: +10 × the steady input the setpoint needs).
     #[arg(long, allow_hyphen_values = true)]
     u_max: Option<f64>,
-    /// Gain box "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default: Kp ≤ 4T/(K θe),
+    /// Gain box of optimum and tune, "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default: Kp ≤ 4T/(K θe),
     /// τI ≤ 2T, τD ≤ T, with T the plant's average residence time, K its gain (K'T if
     /// integrating) and θe its half-rule delay, at least Δt].
     #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
@@ -233,9 +230,9 @@ enum Command {
         start: StartWith,
         #[command(flatten)]
         relay_args: RelayArgs,
-        /// Seed (RL methods and random search).
-        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
-        seed: u64,
+        /// Seed of the RL methods and random search [default: 0].
+        #[arg(long, allow_negative_numbers = true)]
+        seed: Option<u64>,
     },
     /// The step response of given gains.
     Step {
@@ -304,6 +301,8 @@ struct Plant {
     samples: usize,
     /// Warnings on the sampling, printed once the loop is built.
     warnings: Vec<String>,
+    /// The flag and value the plant came from, for errors about it.
+    source: (&'static str, String),
 }
 
 /// `x` for a message: exponent notation where the digits would run on (`1e300`, not 301 digits).
@@ -312,9 +311,10 @@ fn num(x: f64) -> String {
 }
 
 fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
-    let (tf, fits, data_dt) = match &a.step_data {
+    let (tf, fits, data_dt, source) = match &a.step_data {
         Some(path) => {
             let given = [(a.tf.is_some(), "--tf"), (a.num.is_some(), "--num"), (a.den.is_some(), "--den")];
+            // (Refused here for every command, `identify --step-data` included.)
             if let Some((_, flag)) = given.iter().find(|(g, _)| *g) {
                 return fail(
                     "--step-data",
@@ -340,7 +340,7 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                     ),
                 );
             }
-            (tf, Some(fits), Some(data.dt()))
+            (tf, Some(fits), Some(data.dt()), ("--step-data", path.display().to_string()))
         }
         None => {
             let (num_c, den_c) = match (&a.tf, &a.num, &a.den) {
@@ -375,16 +375,17 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                      -U_MIN), and run the controller reverse-acting (e = y - r)",
                 );
             }
-            (tf, None, None)
+            let source = what();
+            (tf, None, None, source)
         }
     };
     // The loop's sampling: the user's, else the bump test's Δt, else the benchmark batch's rule
-    // (Δt = T/40, twenty residence times).
-    let t = residence_time(&tf);
+    // (Δt = T/40, twenty time scales).
+    let t = time_scale(&tf);
     let dt = match (a.dt, data_dt) {
         (Some(dt), _) => check_dt(dt)?,
         (None, Some(dt)) => dt,
-        (None, None) => sampling(&tf)
+        (None, None) => sampling_for(t, tf.dead_time())
             .map(|(dt, _)| dt)
             .or_else(|e| fail("--dt", "(default)", format!("{e}; give --dt SECONDS and --samples N")))?,
     };
@@ -397,7 +398,7 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                 "--samples",
                 "(default)",
                 format!(
-                    "twenty residence times (T = {} s) at Δt = {} s are {} samples; give --samples N",
+                    "twenty time scales (T = {} s) at Δt = {} s are {} samples; give --samples N",
                     num(t),
                     num(dt),
                     num(default_run)
@@ -410,8 +411,8 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
         let run = samples as f64 * dt;
         if run < 5.0 * t {
             warnings.push(format!(
-                "the run ({samples} samples of {} s, {} s) is shorter than five residence times (T = {} s): \
-                 gains tuned on it need not settle after it; twenty (the default) are --samples {}",
+                "the run ({samples} samples of {} s, {} s) is shorter than five of the plant's time scale \
+                 (T = {} s): gains tuned on it need not settle after it; twenty (the default) are --samples {}",
                 num(dt),
                 num(run),
                 num(t),
@@ -420,14 +421,37 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
         }
         if dt > t / 10.0 {
             warnings.push(format!(
-                "Δt = {} s is more than a tenth of the plant's residence time (T = {} s): the sampled \
-                 loop is far from the continuous one; the default is about T/40",
+                "Δt = {} s is more than a tenth of the plant's time scale (T = {} s): the sampled loop is far \
+                 from the continuous one; about T/40 is --dt {}",
                 num(dt),
-                num(t)
+                num(t),
+                num(t / 40.0)
             ));
         }
     }
-    Ok(Plant { tf, fits, dt, samples, warnings })
+    Ok(Plant { tf, fits, dt, samples, warnings, source })
+}
+
+/// The plant's time scale `T` for sampling it: its average residence time (lags and dead time
+/// less the zeros' leads, the benchmark batch's), unless that is not above 0 or shorter than
+/// some complex pole's `1/|p|`; then the sum of `1/|p|` over its non-zero poles plus the dead
+/// time, to three digits. A lightly damped pair, `1/(s² + 0.01s + 1)`, has a residence time of
+/// 0.01 s and a scale of 2 s; an unstable `1/(s − 1)` a scale of 1 s.
+fn time_scale(tf: &TransferFunction) -> f64 {
+    let poles = tf.poles();
+    let modulus = |&(re, im): &(f64, f64)| (re * re + im * im).sqrt();
+    let t = residence_time(tf);
+    let complex_slower = poles.iter().any(|p| p.1 != 0.0 && modulus(p) > 0.0 && 1.0 / modulus(p) > t);
+    if t.is_finite() && t > 0.0 && !complex_slower {
+        return t;
+    }
+    let by_poles: f64 = poles.iter().map(modulus).filter(|m| *m > 0.0).map(|m| 1.0 / m).sum::<f64>() + tf.dead_time();
+    if !(by_poles.is_finite() && by_poles > 0.0) {
+        return by_poles;
+    }
+    // Three digits: the eigenvalues' last bits are not the plant's.
+    let digits = 10f64.powi(2 - by_poles.log10().floor() as i32);
+    (by_poles * digits).round() / digits
 }
 
 /// The plant's low-frequency gain: `N(0)/D(0)`, or for a plant with poles or zeros at the origin
@@ -500,7 +524,7 @@ fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
             format!("not a whole number of --dt {} s samples; give a multiple of --dt", num(dt)),
         ),
         PlantError::TooLarge { .. } => fail("--delay", num(a.delay.unwrap_or(0.0)), e),
-        e => fail("--tf", format!("{:?}", a.tf.clone().unwrap_or_default()), format!("at Δt = {} s: {e}", num(dt))),
+        e => fail(p.source.0, &p.source.1, format!("at Δt = {} s: {e} (a smaller --dt may do)", num(dt))),
     })?;
     let setpoint = a.setpoint.unwrap_or(1.0);
     let u1 = steady_input(p, setpoint);
@@ -515,8 +539,10 @@ fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
     let sat = Saturation::new(u_min, u_max)
         .or_else(|e| fail("--u-min/--u-max", format!("{}, {}", num(u_min), num(u_max)), e))?;
     let sp = Profile::constant(setpoint).or_else(|e| fail("--setpoint", num(setpoint), e))?;
-    let lp = ClosedLoop::new(discrete, sat, PidOptions::default(), sp, p.samples)
-        .or_else(|e| fail("--samples", p.samples, e))?;
+    let lp = ClosedLoop::new(discrete, sat, PidOptions::default(), sp, p.samples).or_else(|e| match e {
+        PlantError::TooLarge { .. } | PlantError::ZeroHorizon => fail("--samples", p.samples, e),
+        e => fail(p.source.0, &p.source.1, e),
+    })?;
     for w in &p.warnings {
         eprintln!("warning: {w}");
     }
@@ -549,27 +575,35 @@ fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
         .or_else(|e| fail("--box", "(default)", format!("{e}; give --box KP_MAX,TI_MAX,TD_MAX")))
 }
 
-/// Gains on an edge of the box where the best may lie beyond it: `Kp` at either end, `τI` at
-/// either end (its floor counts as its lower end), `τD` at the top (`τD = 0` is a PI
-/// controller, not an edge).
+/// Gains on an edge of the box that `--box` could move: a gain at its top, or at a bottom above
+/// 0 (`τD = 0` is a PI controller, `Kp = 0` no control: no box reaches below them). `τI` at its
+/// floor is `"τI floor"`: no box goes lower, but the floor being best says the loop is not
+/// what the plant needs (see [`warn_edges`]).
 fn box_edges(b: &GainBox, g: Gains) -> Vec<&'static str> {
     let (x, lo, hi) = (g.to_array(), b.low(), b.high());
     let mut edges = Vec::new();
-    if hi[0] > lo[0] && (x[0] <= lo[0] || x[0] >= hi[0]) {
-        edges.push("Kp");
+    for (i, name) in ["Kp", "τI", "τD"].into_iter().enumerate() {
+        if hi[i] > lo[i] && (x[i] >= hi[i] || lo[i] > 0.0 && x[i] <= lo[i]) {
+            edges.push(name);
+        }
     }
-    if hi[1] > lo[1] && (x[1] <= lo[1].max(b.ti_floor()) || x[1] >= hi[1]) {
-        edges.push("τI");
-    }
-    if hi[2] > lo[2] && x[2] >= hi[2] {
-        edges.push("τD");
+    if hi[1] > lo[1] && lo[1] < b.ti_floor() && x[1] <= b.ti_floor() {
+        edges.push("τI floor");
     }
     edges
 }
 
-/// A warning on stderr when `g` lies on an edge of the box (see [`box_edges`]).
+/// Warnings on stderr when `g` lies on an edge of the box (see [`box_edges`]).
 fn warn_edges(b: &GainBox, g: Gains) {
-    let edges = box_edges(b, g);
+    let all = box_edges(b, g);
+    if all.contains(&"τI floor") {
+        eprintln!(
+            "warning: τI is at its floor ({} s): the fastest integral the box allows is the best, which a run \
+             too short for the plant (--samples) or too coarse a sampling (--dt) can cause",
+            num(b.ti_floor())
+        );
+    }
+    let edges: Vec<&str> = all.into_iter().filter(|e| *e != "τI floor").collect();
     if !edges.is_empty() {
         let (lo, hi) = (b.low(), b.high());
         eprintln!(
@@ -629,7 +663,11 @@ fn plot(a: &LoopArgs, lp: &mut ClosedLoop, named: &[(&str, Gains)]) -> Result<()
     let (mut ys, mut us) = (Vec::new(), Vec::new());
     let dt = lp.dt();
     for (k, (name, g)) in named.iter().enumerate() {
-        lp.simulate(*g, &mut traj)?;
+        // A diverging run is plotted up to where it diverged (its record ends there).
+        match lp.simulate(*g, &mut traj) {
+            Ok(_) | Err(PlantError::Diverged { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
         let label = format!("{name}: {g:.3}");
         ys.push(Series::line(label.clone(), traj.y.iter().enumerate().map(|(n, &y)| (n as f64 * dt, y)).collect(), k));
         us.push(Series::line(label, traj.u.iter().enumerate().map(|(n, &u)| (n as f64 * dt, u)).collect(), k));
@@ -831,6 +869,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     (a.u_min.is_some(), "--u-min"),
                     (a.u_max.is_some(), "--u-max"),
                     (a.delay.is_some(), "--delay"),
+                    (a.tf.is_some(), "--tf"),
+                    (a.num.is_some(), "--num"),
+                    (a.den.is_some(), "--den"),
                 ],
                 "identify --step-data fits models to the record alone; this flag is for the loop commands",
             )?;
@@ -929,6 +970,10 @@ fn identify_relay(a: &LoopArgs, r: &RelayArgs) -> Result<(), Failure> {
         &[(a.gain_box.is_some(), "--box")],
         "identify --relay prints each rule's own gains; a box is for optimum and tune",
     )?;
+    unused(
+        &[(a.plot.is_some(), "--plot")],
+        "identify --relay plots nothing; --plot is for evaluate, step, optimum, rules and tune",
+    )?;
     let p = plant(a)?;
     let mut lp = closed_loop(a, &p)?;
     let o = relay_options(&lp, r);
@@ -1015,7 +1060,7 @@ fn tune(
     a: &LoopArgs,
     method: Method,
     budget: u64,
-    seed: u64,
+    seed: Option<u64>,
     start_with: StartWith,
     r: &RelayArgs,
 ) -> Result<(), Failure> {
@@ -1025,6 +1070,10 @@ fn tune(
     if let (StartWith::Bump, Some(flag)) = (start_with, r.given()) {
         return fail(flag, "", "needs a relay test: add --method autotune --start relay");
     }
+    if seed.is_some() && matches!(method, Method::Autotune | Method::Pretrained | Method::NelderMead) {
+        return fail("--seed", "", "this method draws nothing at random; --seed is for emtd3, td3, sac and random");
+    }
+    let seed = seed.unwrap_or(0);
     if budget == 0 || budget > 1_000_000 {
         return fail("--budget", budget, "from 1 to 1000000 closed-loop runs");
     }
@@ -1150,7 +1199,7 @@ fn tune(
         box_edges(&b, gains)
     });
     let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
-                   "seconds": seconds, "at_box_edge": edges.unwrap_or_default(), "dt": lp.dt(), "samples": lp.horizon()});
+                   "seconds": seconds, "at_box_edge": edges, "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
         out!("{}", loop_line(&lp));
         out!("{name}: {gains:.4}");

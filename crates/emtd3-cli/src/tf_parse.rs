@@ -126,9 +126,13 @@ impl Parser<'_> {
             self.pos = start;
             return self.err("expected a whole-number power after '^' (e.g. (s+1)^3)");
         };
-        if self.chars.get(self.pos) == Some(&'.') {
+        if matches!(self.chars.get(self.pos), Some('.' | 'e' | 'E')) {
             self.pos = start;
             return self.err("a whole-number power only (a fractional power is no rational transfer function)");
+        }
+        // `(s+1)^2 .5` or `(s+1)^2 3`: a number after a power reads as part of the power.
+        if self.peek().is_some_and(|c| c.is_ascii_digit() || c == '.') {
+            return self.err("a number right after a power: write the constant first, 0.5(s+1)^2, or with '*'");
         }
         if (base.len() - 1).saturating_mul(k as usize) > MAX_DEGREE {
             self.pos = start;
@@ -242,10 +246,15 @@ mod tests {
         assert!(parse(&format!("1/{}s{}", "(".repeat(100), ")".repeat(100))).unwrap_err().message.contains("nested"));
         assert_eq!(parse(&format!("{}1", "-".repeat(100_001))).unwrap().0, vec![-1.0]);
         // `^1.5` once read as `^1` times 0.5 (a gain of 2 for 1/(s+1)^1.5).
-        for text in ["1/(s+1)^1.5", "1/(s+1)^2.5", "(s+1)^1./s"] {
+        for text in ["1/(s+1)^1.5", "1/(s+1)^2.5", "(s+1)^1./s", "1/(s+1)^1e1"] {
             let e = parse(text).unwrap_err();
             assert!(e.message.contains("whole-number"), "{text}: {e}");
         }
+        for text in ["1/(s+1)^2 .5", "1/(s+1)^2 3", "1/(s+1)^2 0.5s"] {
+            assert!(parse(text).unwrap_err().message.contains("constant first"), "{text}");
+        }
+        assert_eq!(parse("1/(s+1)^2*0.5").unwrap(), (vec![1.0], vec![0.5, 1.0, 0.5]));
+        assert_eq!(parse("1/(s+1)^2(2s+1)").unwrap().1, vec![2.0, 5.0, 4.0, 1.0]);
         assert!(parse("e^(-10s)/(s+1)").unwrap_err().message.contains("--delay"));
         assert!(parse("1/(s+1)e^(-2s)").unwrap_err().message.contains("--delay"));
     }

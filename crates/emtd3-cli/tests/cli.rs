@@ -114,7 +114,7 @@ fn identify_and_rules_work_from_a_recorded_bump_test() {
 
 #[test]
 fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
-    let cases: [(&[&str], &str); 38] = [
+    let cases: [(&[&str], &str); 42] = [
         (&["tune", "--tf", "1/(s+1)^2", "--method", "pretrained", "--box", "5,5,5"], "--box"),
         // The pretrained policy needs a plant that settles after a bump.
         (&["tune", "--tf", "1/(s(5s+1))", "--delay", "3", "--dt", "0.5", "--method", "pretrained"], "--method"),
@@ -161,8 +161,12 @@ fn every_bad_argument_is_one_line_naming_the_flag_and_exit_status_2() {
         // Blamed on what the user gave.
         (&["evaluate", "--tf", "1/(s+1)", "--kp", "1", "--ti", "1", "--setpoint", "1e308"], "--setpoint"),
         (&["tune", "--tf", "1/(s+1)", "--method", "emtd3", "--budget", "70"], "--budget"),
-        // An unstable plant has no residence time to sample by.
-        (&["evaluate", "--tf", "1/(s-1)", "--kp", "2", "--ti", "5"], "--dt"),
+        // A pure integrator has no time scale to sample by.
+        (&["evaluate", "--tf", "1/s", "--kp", "2", "--ti", "5"], "--dt"),
+        (&["rules", "--tf", "1/(s+1)^2 .5"], "--tf"),
+        (&["tune", "--tf", "1/(s+1)", "--method", "autotune", "--seed", "3"], "--seed"),
+        (&["identify", "--tf", "1/(s+1)^3", "--relay", "--plot", "out"], "--plot"),
+        (&["identify", "--step-data", "bump.csv", "--tf", "1/(s+1)"], "--tf"),
     ];
     for (args, flag) in cases {
         let out = emtd3(args);
@@ -234,11 +238,17 @@ fn the_loop_is_sampled_for_the_plant_unless_told() {
     // Its old default, 200 samples of 1 s, tunes on a sixth of the plant's residence time: warned.
     let stderr =
         warnings(&["tune", "--tf", "1/(1000s+1)", "--delay", "100", "--dt", "1", "--samples", "200", "--budget", "3"]);
-    assert!(stderr.contains("shorter than five residence times") && stderr.contains("--samples 22000"), "{stderr}");
+    assert!(stderr.contains("shorter than five") && stderr.contains("--samples 22000"), "{stderr}");
     // A plant as fast as the sampling: warned.
     let stderr = warnings(&["rules", "--tf", "1/(s+1)", "--dt", "1"]);
     assert!(stderr.contains("more than a tenth"), "{stderr}");
     assert!(warnings(&with("rules", &[])).is_empty(), "the paper's own sampling draws no warning");
+    // A lightly damped pair: its residence time (0.01 s) says nothing of its 6.3 s period; the
+    // poles' scale (2 s) samples it at 0.05 s for 40 s, and an unstable plant by its pole too.
+    let v = json(&["rules", "--tf", "1/(s^2+0.01s+1)", "--json"]);
+    assert_eq!((v["dt"].as_f64(), v["samples"].as_u64()), (Some(0.05), Some(800)), "{v}");
+    let v = json(&["evaluate", "--tf", "1/(s-1)", "--kp", "2", "--ti", "5", "--json"]);
+    assert_eq!((v["dt"].as_f64(), v["samples"].as_u64()), (Some(0.025), Some(800)), "{v}");
 }
 
 #[test]
@@ -254,11 +264,25 @@ fn results_say_where_they_stand() {
     let v = json(&[&args[..], &["--json"]].concat());
     assert_eq!(v["at_box_edge"], serde_json::json!(["τI"]), "{v}");
     assert!(warnings(&args).contains("box's edge"));
+    // A run far too short for its plant makes the τI floor the best: said so, not "widen --box".
+    let args = ["tune", "--tf", "1/(1000s+1)", "--delay", "100", "--dt", "1", "--samples", "200", "--budget", "5"];
+    let v = json(&[&args[..], &["--json"]].concat());
+    assert_eq!(v["at_box_edge"], serde_json::json!(["τI floor"]), "{v}");
+    let stderr = warnings(&args);
+    assert!(stderr.contains("at its floor") && !stderr.contains("widen --box"), "{stderr}");
+    // The pretrained policy has no box: no edges to speak of.
+    let v = json(&with("tune", &["--method", "pretrained", "--budget", "2", "--json"]));
+    assert!(v["at_box_edge"].is_null(), "{v}");
     // A diverging run is reported as such: where, and an ISE of null (∞) in the JSON.
     let args = ["evaluate", "--tf", "1/(s-1)", "--dt", "0.1", "--samples", "1000", "--kp", "0.5", "--ti", "5"];
     let v = json(&[&args[..], &["--json"]].concat());
     assert!(v["diverged_at"].as_u64().is_some() && v["ise"].is_null(), "{v}");
     assert!(warnings(&args).contains("diverged at sample"));
+    // ... and plotted up to where it diverged.
+    let dir = std::env::temp_dir().join(format!("emtd3-cli-diverged-{}", std::process::id()));
+    let _ = warnings(&[&args[..], &["--plot", dir.to_str().unwrap()]].concat());
+    assert!(dir.join("step_y.svg").exists());
+    let _ = std::fs::remove_dir_all(dir);
     let v = json(&with("evaluate", &["--kp", "2.8", "--ti", "12.7", "--json"]));
     assert!(v["diverged_at"].is_null(), "{v}");
 }
@@ -280,6 +304,7 @@ fn a_bump_test_with_a_bad_line_names_the_line() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.code() == Some(2) && stderr.contains("line 52"), "{stderr}");
     let out = emtd3(&["identify", "--step-data", path.to_str().unwrap(), "--setpoint", "2"]);
+    assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--setpoint"), "flags identify does not use are refused");
     let _ = std::fs::remove_file(path);
 }

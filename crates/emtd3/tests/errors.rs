@@ -280,6 +280,6 @@ fn a_network_error_carried_through_the_training_loop_is_matched_as_nn() {
 fn agent_widths_that_overflow_are_refused() {
     for (od, ad) in [(usize::MAX, 1), (1, usize::MAX), (1, usize::MAX / 2 + 1)] {
         let r = Emtd3::new(Emtd3Config::tuned_for_paper_loop(), od, ad, 0);
-        assert!(matches!(r, Err(Emtd3Error::InvalidConfig { .. }) | Err(Emtd3Error::Nn(_))), "{od} {ad}");
+        assert!(matches!(r, Err(Emtd3Error::InvalidConfig { what: "observation_dim + action_dim", .. })), "{od} {ad}");
     }
 }

@@ -132,7 +132,21 @@ pub fn residence_time(tf: &TransferFunction) -> f64 {
 /// # Ok::<(), pid_plant::PlantError>(())
 /// ```
 pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
-    let t = residence_time(tf);
+    sampling_for(residence_time(tf), tf.dead_time())
+}
+
+/// [`sampling`]'s rule for a time scale `t` of one's own choosing (seconds) and a dead time
+/// `dead_time`: `Δt = t/40`, shortened so that the dead time is a whole number of samples, and
+/// `20 t/Δt` samples. The same errors, with `t` for `T`.
+///
+/// ```
+/// use pid_plant::benchmark::sampling_for;
+/// // A lightly damped pair, 1/(s² + 0.01 s + 1): T = 0.01 s says nothing of its 6.3 s period;
+/// // a scale of 2 s (twice 1/|p|) samples it at 0.05 s for 40 s.
+/// assert_eq!(sampling_for(2.0, 0.0)?, (0.05, 800));
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn sampling_for(t: f64, dead_time: f64) -> Result<(f64, usize)> {
     if !(t.is_finite() && t > 0.0) {
         return Err(PlantError::InvalidParameter {
             name: "average residence time",
@@ -140,7 +154,7 @@ pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
             expected: "finite and > 0 (lags and delay outweighing the zeros' leads)",
         });
     }
-    let theta = tf.dead_time();
+    let theta = dead_time;
     let mut dt = t / 40.0;
     if theta > 0.0 {
         dt = theta / (theta / dt).ceil().max(1.0);

@@ -65,7 +65,8 @@ impl From<GainBox> for GainBoxRepr {
 impl GainBox {
     /// A box with finite `0 ≤ low[i] ≤ high[i]` (gains are non-negative: a direct-acting loop)
     /// and the τI floor [`DEFAULT_TI_FLOOR`], or a hundredth of the `τI` maximum where that is
-    /// lower (a box for a fast plant, `τI ≤ 0.5 s`, keeps its points' `τI` in the box).
+    /// lower (a box whose `τI` maximum is below 1 s, for a fast plant, keeps its points' `τI` in
+    /// the box).
     ///
     /// ```
     /// use pid_plant::GainBox;

@@ -324,8 +324,11 @@ mod tests {
             matches!(r, Err(Emtd3Error::Plant(PlantError::InvalidParameter { name: "run block scale", .. }))),
             "{r:?}"
         );
-        let r = f.run_block(&zero, &traj, &BumpScales { gain: 0.3, t63: 0.0 }, last, best, &mut out);
-        assert!(r.is_err());
+        let r = f.run_block(&at_rest(7.5), &traj, &BumpScales { gain: 0.3, t63: 0.0 }, last, best, &mut out);
+        assert!(
+            matches!(r, Err(Emtd3Error::Plant(PlantError::InvalidParameter { name: "run block scale", .. }))),
+            "{r:?}"
+        );
         let mut lp = at_rest(7.5);
         lp.simulate(g, &mut traj).unwrap();
         f.run_block(&lp, &traj, &s, last, best, &mut out).unwrap();
