@@ -77,8 +77,8 @@ struct LoopArgs {
     /// Dead time in seconds (a whole number of sampling intervals) [default: 0].
     #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     delay: Option<f64>,
-    /// A recorded bump test: CSV with columns t,u,y (t in seconds, evenly spaced; u steps once
-    /// and then stays constant; a header row is skipped). The loop then works in deviations
+    /// A recorded bump test: CSV with columns t,u,y (t in seconds, evenly spaced; u steps once,
+    /// noise within a tenth of the step around its levels; a header row is skipped). The loop then works in deviations
     /// from the record's starting point: --setpoint, --u-min and --u-max are changes from the
     /// y and u before the step.
     #[arg(long, value_name = "FILE.csv")]

@@ -55,9 +55,12 @@ impl StepResponse {
         Ok(Self { dt, step, y })
     }
 
-    /// From uniformly sampled columns `t, u, y` of a bump test: the step is the first change of
-    /// `u`; the baseline of `y` is its mean before the step. Needs at least one sample before
-    /// the step and ten after. A NaN or infinite entry of any column is
+    /// From uniformly sampled columns `t, u, y` of a bump test: the step is `u`'s largest jump
+    /// between two samples, its size the change of `u`'s level (its mean before and after, or
+    /// its value where it is constant); the baseline of `y` is its mean before the step. Noise
+    /// on a recorded `u` is fine up to a tenth of the step around either level; beyond that
+    /// it is a sequence of steps, not a bump test ([`PlantError::InvalidParameter`],
+    /// `"step data input"`). Needs at least one sample before the step and ten after. A NaN or infinite entry of any column is
     /// [`PlantError::NonFiniteCoefficient`] naming the column (`"step data t"`, `"step data u"`,
     /// `"step data y"`) and the row.
     ///
@@ -91,14 +94,31 @@ impl StepResponse {
         if let Some(k) = (1..t.len()).find(|&k| ((t[k] - t[k - 1]) - dt).abs() > 1e-6 * dt.max(t[k].abs() * 1e-9)) {
             return bad("step data time step", t[k] - t[k - 1], "uniform sampling (one Δt throughout)");
         }
-        let Some(k) = (1..u.len()).find(|&k| u[k] != u[0]) else {
+        // The largest jump (the first of equals); where u changes once, its only change.
+        let mut k = 0;
+        for j in 1..u.len() {
+            if (u[j] - u[j - 1]).abs() > if k == 0 { 0.0 } else { (u[k] - u[k - 1]).abs() } {
+                k = j;
+            }
+        }
+        if k == 0 {
             return bad("step data input", u[0], "a step in u (u changes once)");
-        };
-        if let Some(j) = (k..u.len()).find(|&j| u[j] != u[k]) {
-            return bad("step data input", u[j], "one step: u constant after it (a bump test, not a sequence)");
+        }
+        // A constant level is itself (a mean of copies can round away from it).
+        let level =
+            |s: &[f64]| if s.iter().all(|v| *v == s[0]) { s[0] } else { s.iter().sum::<f64>() / s.len() as f64 };
+        let (before, after) = (level(&u[..k]), level(&u[k..]));
+        let tolerance = 0.1 * (after - before).abs();
+        if let Some(j) = (0..u.len()).find(|&j| (u[j] - if j < k { before } else { after }).abs() > tolerance) {
+            return bad(
+                "step data input",
+                u[j],
+                "one step: u within a tenth of the step of its level before and after it (a bump test, not a \
+                 sequence)",
+            );
         }
         let baseline = y[..k].iter().sum::<f64>() / k as f64;
-        Self::new(dt, u[k] - u[0], y[k..].iter().map(|v| v - baseline).collect())
+        Self::new(dt, after - before, y[k..].iter().map(|v| v - baseline).collect())
     }
 
     /// The sampling interval (s).

@@ -239,6 +239,32 @@ fn the_integrating_fit_keeps_a_real_lag_on_noisy_records() {
 }
 
 #[test]
+fn a_bump_test_with_noise_on_u_is_read_by_its_levels() {
+    // u from 30 to 35 at t = 10 with a sensor's noise (±0.05, deterministic) on it; y the same
+    // first-order response either way.
+    let t: Vec<f64> = (0..80).map(f64::from).collect();
+    let wiggle = |n: usize| 0.05 * ((n * 7919 % 13) as f64 / 6.0 - 1.0);
+    let clean: Vec<f64> = (0..80).map(|n| if n < 10 { 30.0 } else { 35.0 }).collect();
+    let noisy: Vec<f64> = clean.iter().enumerate().map(|(n, u)| u + wiggle(n)).collect();
+    let y: Vec<f64> =
+        t.iter().map(|&t| 50.0 + if t < 10.0 { 0.0 } else { 10.0 * (1.0 - (-(t - 10.0) / 8.0).exp()) }).collect();
+    let exact = StepResponse::from_samples(&t, &clean, &y).unwrap();
+    assert_eq!(exact.step(), 5.0, "a constant level is itself");
+    let read = StepResponse::from_samples(&t, &noisy, &y).unwrap();
+    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+    assert_eq!(read.step(), mean(&noisy[10..]) - mean(&noisy[..10]));
+    assert!((read.step() - 5.0).abs() < 0.05 && read.len() == exact.len(), "{}", read.step());
+    assert_eq!(read.y(), exact.y(), "y's baseline does not depend on u");
+    // A second step of a third of the first is a sequence, not noise.
+    let mut two = clean.clone();
+    two[50..].iter_mut().for_each(|u| *u += 5.0 / 3.0);
+    assert!(matches!(
+        StepResponse::from_samples(&t, &two, &y),
+        Err(PlantError::InvalidParameter { name: "step data input", .. })
+    ));
+}
+
+#[test]
 fn bump_data_read_from_columns_is_checked() {
     let t: Vec<f64> = (0..30).map(f64::from).collect();
     let u = vec![1.0; 30];
