@@ -100,9 +100,9 @@ struct LoopArgs {
     /// Upper actuator limit (default: +10 × the steady input the setpoint needs).
     #[arg(long, allow_hyphen_values = true)]
     u_max: Option<f64>,
-    /// Gain box of optimum and tune, "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default: Kp ≤ 4T/(K θe),
-    /// τI ≤ 2T, τD ≤ T, with T the plant's average residence time, K its gain (K'T if
-    /// integrating) and θe its half-rule delay, at least Δt].
+    /// Gain box of optimum and tune, "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default:
+    /// Kp ≤ 4T/(K θe), τI ≤ 2T, τD ≤ T, with T the plant's time scale (see `emtd3 --help`), K
+    /// its gain (K'T if integrating) and θe its half-rule delay, at least Δt].
     #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
     gain_box: Option<String>,
     /// Print one JSON object instead of a table.
@@ -501,9 +501,9 @@ fn unused(flags: &[(bool, &str)], why: &str) -> Result<(), Failure> {
 }
 
 /// The steady input the setpoint needs (or, integrating, the input that moves y by the setpoint
-/// in one residence time): the default actuator limits are ten times it either way.
+/// in one time scale): the default actuator limits are ten times it either way.
 fn steady_input(p: &Plant, setpoint: f64) -> f64 {
-    let t = residence_time(&p.tf).max(p.dt);
+    let t = time_scale(&p.tf).max(p.dt);
     match Reduction::of(&p.tf) {
         Ok(r) if r.integrating => setpoint / (r.gain * t),
         Ok(r) => setpoint / r.gain,
@@ -549,7 +549,8 @@ fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
     Ok(lp)
 }
 
-/// The gain box of the arguments: `--box`, or the benchmark batch's rule.
+/// The gain box of the arguments: `--box`, or the benchmark batch's rule (with the plant's time
+/// scale for its residence time, the same but for a lightly damped or unstable plant).
 fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
     if let Some(text) = &a.gain_box {
         return parse_box(text);
@@ -561,7 +562,7 @@ fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
             "this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX",
         );
     };
-    let t = residence_time(&p.tf).max(p.dt);
+    let t = time_scale(&p.tf).max(p.dt);
     let theta = if r.integrating {
         Ipdt::half_rule(&p.tf).map(|m| m.theta)
     } else if r.complex.is_some() {
