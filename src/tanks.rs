@@ -20,7 +20,7 @@
 //! # Ok::<(), pid_plant::PlantError>(())
 //! ```
 
-use pid_plant::{DeadTime, MAX_DELAY_SAMPLES, Plant, PlantError};
+use pid_plant::{DeadTime, Plant, PlantError};
 
 /// Two coupled tanks in series (see the module docs). Every length in metres, time in seconds.
 ///
@@ -83,10 +83,6 @@ impl CoupledTanks {
         positive("dt", dt)?;
         if substeps == 0 {
             return Err(PlantError::InvalidParameter { name: "substeps", value: 0.0, expected: ">= 1" });
-        }
-        if delay_samples > MAX_DELAY_SAMPLES {
-            let value = delay_samples as f64;
-            return Err(PlantError::TooLarge { what: "pipe delay (samples)", value, max: MAX_DELAY_SAMPLES });
         }
         Ok(Self {
             area,

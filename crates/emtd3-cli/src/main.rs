@@ -32,7 +32,7 @@ use pid_plant::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
 use pid_plant::{
     AutotuneOptions, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, Grid, MAX_HORIZON,
     Metrics, OptimumSearch, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction, autotune,
-    benchmark::residence_time, benchmark::sampling_for, best_of, find_optimum, search_loop,
+    benchmark::sampling_for, benchmark::time_scale, best_of, find_optimum, search_loop,
 };
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
@@ -299,6 +299,9 @@ struct Plant {
     dt: f64,
     /// The run's length (samples).
     samples: usize,
+    /// The plant's time scale `T` (`benchmark::time_scale`): the sampling's, the box's and the
+    /// actuator limits'.
+    t: f64,
     /// Warnings on the sampling, printed once the loop is built.
     warnings: Vec<String>,
     /// The flag and value the plant came from, for errors about it.
@@ -429,29 +432,7 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
             ));
         }
     }
-    Ok(Plant { tf, fits, dt, samples, warnings, source })
-}
-
-/// The plant's time scale `T` for sampling it: its average residence time (lags and dead time
-/// less the zeros' leads, the benchmark batch's), unless that is not above 0 or shorter than
-/// some complex pole's `1/|p|`; then the sum of `1/|p|` over its non-zero poles plus the dead
-/// time, to three digits. A lightly damped pair, `1/(s² + 0.01s + 1)`, has a residence time of
-/// 0.01 s and a scale of 2 s; an unstable `1/(s − 1)` a scale of 1 s.
-fn time_scale(tf: &TransferFunction) -> f64 {
-    let poles = tf.poles();
-    let modulus = |&(re, im): &(f64, f64)| (re * re + im * im).sqrt();
-    let t = residence_time(tf);
-    let complex_slower = poles.iter().any(|p| p.1 != 0.0 && modulus(p) > 0.0 && 1.0 / modulus(p) > t);
-    if t.is_finite() && t > 0.0 && !complex_slower {
-        return t;
-    }
-    let by_poles: f64 = poles.iter().map(modulus).filter(|m| *m > 0.0).map(|m| 1.0 / m).sum::<f64>() + tf.dead_time();
-    if !(by_poles.is_finite() && by_poles > 0.0) {
-        return by_poles;
-    }
-    // Three digits: the eigenvalues' last bits are not the plant's.
-    let digits = 10f64.powi(2 - by_poles.log10().floor() as i32);
-    (by_poles * digits).round() / digits
+    Ok(Plant { tf, fits, dt, samples, t, warnings, source })
 }
 
 /// The plant's low-frequency gain: `N(0)/D(0)`, or for a plant with poles or zeros at the origin
@@ -503,7 +484,7 @@ fn unused(flags: &[(bool, &str)], why: &str) -> Result<(), Failure> {
 /// The steady input the setpoint needs (or, integrating, the input that moves y by the setpoint
 /// in one time scale): the default actuator limits are ten times it either way.
 fn steady_input(p: &Plant, setpoint: f64) -> f64 {
-    let t = time_scale(&p.tf).max(p.dt);
+    let t = p.t.max(p.dt);
     match Reduction::of(&p.tf) {
         Ok(r) if r.integrating => setpoint / (r.gain * t),
         Ok(r) => setpoint / r.gain,
@@ -562,7 +543,7 @@ fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
             "this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX",
         );
     };
-    let t = time_scale(&p.tf).max(p.dt);
+    let t = p.t.max(p.dt);
     let theta = if r.integrating {
         Ipdt::half_rule(&p.tf).map(|m| m.theta)
     } else if r.complex.is_some() {

@@ -135,6 +135,38 @@ pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
     sampling_for(residence_time(tf), tf.dead_time())
 }
 
+/// A time scale to sample `tf` by (seconds): its average residence time (see the module docs),
+/// unless that is not above 0 or shorter than some complex pole's `1/|p|`; then the sum of
+/// `1/|p|` over its non-zero poles plus the dead time, to three digits (the eigenvalues' last
+/// bits are not the plant's). The same as [`residence_time`] for every plant of the batch (real
+/// lags); a lightly damped pair or an unstable pole gets a scale the residence time misses. NaN
+/// or `≤ 0` where neither gives one (`1/s`): [`sampling_for`] then refuses it.
+///
+/// ```
+/// use pid_plant::{TransferFunction, benchmark::{residence_time, time_scale}};
+/// let lightly_damped = TransferFunction::new(&[1.0], &[1.0, 0.01, 1.0])?;
+/// assert_eq!((residence_time(&lightly_damped), time_scale(&lightly_damped)), (0.01, 2.0));
+/// let lags = TransferFunction::new(&[0.3], &[25.0, 10.0, 1.0])?.with_dead_time(10.0)?;
+/// assert_eq!(time_scale(&lags), residence_time(&lags));
+/// assert_eq!(time_scale(&TransferFunction::new(&[1.0], &[1.0, -1.0])?), 1.0); // unstable
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn time_scale(tf: &TransferFunction) -> f64 {
+    let poles = tf.poles();
+    let modulus = |&(re, im): &(f64, f64)| crate::tf::modulus(re, im);
+    let t = residence_time(tf);
+    let complex_slower = poles.iter().any(|p| p.1 != 0.0 && modulus(p) > 0.0 && 1.0 / modulus(p) > t);
+    if t.is_finite() && t > 0.0 && !complex_slower {
+        return t;
+    }
+    let by_poles: f64 = poles.iter().map(modulus).filter(|m| *m > 0.0).map(|m| 1.0 / m).sum::<f64>() + tf.dead_time();
+    if !(by_poles.is_finite() && by_poles > 0.0) {
+        return by_poles;
+    }
+    let digits = 10f64.powi(2 - by_poles.log10().floor() as i32);
+    (by_poles * digits).round() / digits
+}
+
 /// [`sampling`]'s rule for a time scale `t` of one's own choosing (seconds) and a dead time
 /// `dead_time`: `Δt = t/40`, shortened so that the dead time is a whole number of samples, and
 /// `20 t/Δt` samples. The same errors, with `t` for `T`.
