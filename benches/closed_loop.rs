@@ -4,7 +4,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use pid_plant::batch::OneByOne;
-use pid_plant::{ClosedLoop, Gains, OptimumSearch, PidOptions, Profile, Trajectory, find_optimum, paper};
+use pid_plant::{ClosedLoop, Gains, PidOptions, Profile, Trajectory, paper};
+use pid_tune::{OptimumSearch, find_optimum};
 
 fn closed_loop(c: &mut Criterion) {
     eprintln!("machine: {}", emtd3_lab::machine());

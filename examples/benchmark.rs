@@ -4,7 +4,7 @@
 //! cargo run --release --example benchmark -- [--json] [--out docs/figures]
 //! ```
 //!
-//! For each plant of `pid_plant::benchmark::batch()`, with its loop from the documented rule:
+//! For each plant of `pid_tune::benchmark::batch()`, with its loop from the documented rule:
 //! the ISE optimum of the box (a grid of 250 000 points and a Nelder–Mead polish), and the ratio
 //! ISE / ISE_optimum of every classical rule (from the true plant), of `autotune` and of
 //! Nelder–Mead from the box centre after 5, 10 and 20 closed-loop runs (autotune's bump test is
@@ -30,12 +30,10 @@ use emtd3::{TuneConfig, tune};
 use emtd3_lab::plot::{Axes, Series, line_chart};
 use emtd3_lab::stats::quantile;
 use emtd3_lab::{LabError, ensure_dir};
-use pid_plant::identify::{StepResponse, identify, model_for_rule};
-use pid_plant::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
-use pid_plant::{
-    AutotuneOptions, ClosedLoop, Gains, MeasurementNoise, Plant, Trajectory, autotune, benchmark, best_of, search_loop,
-    tuning::Rule,
-};
+use pid_plant::{ClosedLoop, Gains, MeasurementNoise, Plant, Trajectory};
+use pid_tune::identify::{StepResponse, identify, model_for_rule};
+use pid_tune::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
+use pid_tune::{AutotuneOptions, autotune, benchmark, best_of, search_loop, tuning::Rule};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
@@ -290,7 +288,7 @@ fn plant_row(seed: u64, p: &benchmark::BenchmarkPlant) -> Result<Row, LabError> 
     let mut identified_rules = BTreeMap::new();
     let mut identified_rules_vs_noise_free_fit = BTreeMap::new();
     for rule in Rule::ALL {
-        let mut from = |fits: &[pid_plant::identify::Fit]| {
+        let mut from = |fits: &[pid_tune::identify::Fit]| {
             let g = model_for_rule(fits, rule, lp.dt()).and_then(|m| rule.gains(&m));
             g.ok().and_then(|g| b.gains(g.to_array()).ok()).map(|g| ratio(g, &mut lp, &mut traj))
         };

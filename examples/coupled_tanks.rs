@@ -15,10 +15,8 @@ use std::time::Instant;
 
 use emtd3::{TuneConfig, tune};
 use emtd3_lab::tanks::CoupledTanks;
-use pid_plant::{
-    AntiWindup, ClosedLoop, GainBox, Gains, IntegralSum, NelderMeadOptions, OptimumSearch, PidOptions, Profile,
-    Saturation, Trajectory, find_optimum, nelder_mead,
-};
+use pid_plant::{AntiWindup, ClosedLoop, GainBox, Gains, IntegralSum, PidOptions, Profile, Saturation, Trajectory};
+use pid_tune::{NelderMeadOptions, OptimumSearch, find_optimum, nelder_mead};
 
 fn main() {
     emtd3_lab::no_arguments();

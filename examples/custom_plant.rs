@@ -12,8 +12,9 @@
 use emtd3::{TuneConfig, tune};
 use pid_plant::{
     AntiWindup, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, Disturbance, DisturbanceInput, GainBox,
-    IntegralSum, OptimumSearch, PidOptions, Profile, Saturation, Trajectory, TransferFunction, find_optimum, tuning,
+    IntegralSum, PidOptions, Profile, Saturation, Trajectory, TransferFunction,
 };
+use pid_tune::{OptimumSearch, find_optimum, tuning};
 
 fn main() {
     emtd3_lab::no_arguments();

@@ -5,7 +5,7 @@
 //! cargo run --release --example identification_seeds -- [--seeds 20]
 //! ```
 //!
-//! For every plant of `pid_plant::benchmark::batch()`, with its loop and bump test as in the
+//! For every plant of `pid_tune::benchmark::batch()`, with its loop and bump test as in the
 //! `benchmark` example (a bump of 10 % of the actuator's range, the loop's horizon, Gaussian
 //! noise of σ = 1 % of the output's change five residence times after the step), `--seeds`
 //! independent noise draws. For each draw and rule, the rule's ISE on the true loop from the
@@ -21,8 +21,9 @@
 //! reach from such a record where the plant is a FOPDT, and only a scale where it is not), and at
 //! the end the number of draws in which every plant passes.
 
-use pid_plant::identify::{Fit, Model, StepResponse, identify, model_for_rule};
-use pid_plant::{Plant, Trajectory, benchmark, tuning::Rule};
+use pid_plant::{Plant, Trajectory};
+use pid_tune::identify::{Fit, Model, StepResponse, identify, model_for_rule};
+use pid_tune::{benchmark, tuning::Rule};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
@@ -207,9 +208,9 @@ fn plant_seeds(p: &benchmark::BenchmarkPlant, seeds: u64) -> Result<PlantSeeds, 
 /// The Cramér–Rao standard deviation of `θ` for a FOPDT `m` fitted to `n` samples `Δt` apart of a
 /// step of size `step` with white measurement noise `σ`: `√((F⁻¹)_θθ)`, `F = JᵀJ/σ²`, `J` the
 /// response's sensitivities to `(K, τ, θ)` (central differences of the closed form).
-fn cramer_rao_theta(m: pid_plant::tuning::Fopdt, dt: f64, step: f64, n: usize, sigma: f64) -> f64 {
+fn cramer_rao_theta(m: pid_tune::tuning::Fopdt, dt: f64, step: f64, n: usize, sigma: f64) -> f64 {
     let response = |p: [f64; 3], t: f64| {
-        Model::Fopdt(pid_plant::tuning::Fopdt { gain: p[0], tau: p[1], theta: p[2] }).step_response(t) * step
+        Model::Fopdt(pid_tune::tuning::Fopdt { gain: p[0], tau: p[1], theta: p[2] }).step_response(t) * step
     };
     let p = [m.gain, m.tau, m.theta];
     let mut f = [[0.0; 3]; 3];

@@ -7,7 +7,8 @@
 use std::time::Instant;
 
 use emtd3_lab::{Case, LabError};
-use pid_plant::{Gains, OptimumSearch, Trajectory, find_optimum, paper, tuning};
+use pid_plant::{Gains, Trajectory, paper};
+use pid_tune::{OptimumSearch, find_optimum, tuning};
 
 fn main() {
     emtd3_lab::exit_on_error(run());

@@ -15,7 +15,7 @@
 //! * `pretrained` — `emtd3::pretrained::tune` with the embedded policy (or `--policy`);
 //! * `best_rule` — the best of every classical rule on the models identified from the same
 //!   bump test (picked after running each: an oracle choice, in the rules' favour);
-//! * `autotune` — `pid_plant::autotune` from the same bump test, box `[0, 20/K̂] × [0, 10 T̂₆₃] ×
+//! * `autotune` — `pid_tune::autotune` from the same bump test, box `[0, 20/K̂] × [0, 10 T̂₆₃] ×
 //!   [0, 2 T̂₆₃]` (wide enough for every optimum of the family);
 //! * `nelder_mead` — Nelder–Mead in the policy's coordinates from the box's centre, with the
 //!   pretrained refinement's simplex;
@@ -25,7 +25,7 @@
 //! Every experiment's bump is half the actuator's top; with noise (`held_out_noisy`) every
 //! measurement carries Gaussian noise of 1 % of the bump test's settled change.
 //!
-//! **Batch**: the same on `pid_plant::benchmark::batch()` with each plant's own loop and optimum.
+//! **Batch**: the same on `pid_tune::benchmark::batch()` with each plant's own loop and optimum.
 //! Writes `pretrained_ratios.{svg,png}` (median and p90 against runs; the distribution over plants
 //! after one run) into `--out`.
 
@@ -40,11 +40,11 @@ use emtd3::{TuneConfig, tune};
 use emtd3_lab::plot::{Axes, Series};
 use emtd3_lab::stats::Summary;
 use emtd3_lab::{LabError, ensure_dir};
-use pid_plant::family::{BumpScales, Family, LoopRule, Member};
-use pid_plant::identify::{identify, model_for_rule};
-use pid_plant::{
-    AutotuneOptions, ClosedLoop, DiscretePlant, Experiment, GainBox, MeasurementNoise, NelderMeadOptions, Plant,
-    Trajectory, autotune, benchmark, nelder_mead, tuning::Rule,
+use pid_plant::{ClosedLoop, DiscretePlant, GainBox, MeasurementNoise, Plant, Trajectory};
+use pid_tune::family::{BumpScales, Family, LoopRule, Member};
+use pid_tune::identify::{identify, model_for_rule};
+use pid_tune::{
+    AutotuneOptions, Experiment, Experiments, NelderMeadOptions, autotune, benchmark, nelder_mead, tuning::Rule,
 };
 use rand::SeedableRng;
 use rayon::prelude::*;

@@ -15,7 +15,8 @@ use emtd3_lab::plot::Series;
 use emtd3_lab::report::{learning_curves, step_responses};
 use emtd3_lab::study::{Preset, optimum, run};
 use emtd3_lab::{Case, LabError};
-use pid_plant::{Gains, Trajectory, paper, tuning};
+use pid_plant::{Gains, Trajectory, paper};
+use pid_tune::tuning;
 
 fn main() {
     emtd3_lab::no_arguments();

@@ -8,7 +8,8 @@ use std::path::PathBuf;
 
 use emtd3_lab::plot::{Axes, Series, line_chart};
 use emtd3_lab::{Case, LabError};
-use pid_plant::{OptimumSearch, Trajectory, find_optimum, paper, tuning};
+use pid_plant::{Trajectory, paper};
+use pid_tune::{OptimumSearch, find_optimum, tuning};
 
 fn main() {
     emtd3_lab::exit_on_error(run());

@@ -51,6 +51,10 @@ pub enum LabError {
     /// A plant or loop error.
     #[error(transparent)]
     Plant(#[from] pid_plant::PlantError),
+    /// A rule, an identification or a search of `pid-tune` failed (a plant's own error arrives
+    /// as [`LabError::Plant`]).
+    #[error(transparent)]
+    Tuning(pid_tune::TuneError),
     /// A tuning run failed (boxed: the agent's error type is large).
     #[error(transparent)]
     Tune(Box<emtd3::Emtd3Error>),
@@ -118,6 +122,16 @@ pub enum LabError {
     /// A required command-line flag is missing.
     #[error("missing argument --{0}")]
     MissingFlag(&'static str),
+}
+
+impl From<pid_tune::TuneError> for LabError {
+    /// A plant's error that came through a tuner is matched as [`LabError::Plant`].
+    fn from(e: pid_tune::TuneError) -> Self {
+        match e {
+            pid_tune::TuneError::Plant(plant) => LabError::Plant(plant),
+            other => LabError::Tuning(other),
+        }
+    }
 }
 
 /// The paper's two case studies (§IV-A and §IV-B): the same loop, two gain boxes.

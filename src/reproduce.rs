@@ -10,7 +10,8 @@ use std::time::Instant;
 use std::collections::BTreeMap;
 
 use emtd3::{Algorithm, Emtd3Error};
-use pid_plant::{Gains, NelderMeadOptions, Trajectory, nelder_mead, paper, tuning};
+use pid_plant::{Gains, Trajectory, paper};
+use pid_tune::{NelderMeadOptions, nelder_mead, tuning};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;

@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 
 use emtd3::{Algorithm, TuneConfig, TuneResult, tune_with_progress};
-use pid_plant::{Gains, Optimum, OptimumSearch, find_optimum};
+use pid_plant::Gains;
+use pid_tune::{Optimum, OptimumSearch, find_optimum};
 
 use crate::plot::Series;
 use crate::report::{Explored, explored_panel, learning_curves, progress, step_responses};

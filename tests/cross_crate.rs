@@ -5,7 +5,8 @@ use emtd3_lab::Case;
 use emtd3_lab::LabError;
 use emtd3_lab::reproduce::{Scored, merge, run_one, run_shard, summary};
 use emtd3_lab::study::Preset;
-use pid_plant::{Gains, OptimumSearch, find_optimum, paper};
+use pid_plant::{Gains, paper};
+use pid_tune::{OptimumSearch, find_optimum};
 use rl_core::{Env, RandomAgent, TrainConfig, UniformReplay, train};
 
 #[test]

@@ -4,9 +4,9 @@
 use emtd3::{TuneConfig, tune};
 use emtd3_lab::tanks::CoupledTanks;
 use pid_plant::{
-    AntiWindup, ClosedLoop, GainBox, Gains, IntegralSum, OptimumSearch, PidOptions, Plant, Profile, Saturation,
-    Trajectory, find_optimum,
+    AntiWindup, ClosedLoop, GainBox, Gains, IntegralSum, PidOptions, Plant, Profile, Saturation, Trajectory,
 };
+use pid_tune::{OptimumSearch, find_optimum};
 
 fn tank_loop() -> ClosedLoop<CoupledTanks> {
     let options =

@@ -26,13 +26,16 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use emtd3::{Algorithm, TuneConfig};
-use pid_plant::identify::{Fit, Model, StepResponse, identify, model_for_rule};
-use pid_plant::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
-use pid_plant::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
 use pid_plant::{
-    AutotuneOptions, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, Grid, MAX_HORIZON,
-    Metrics, OptimumSearch, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction, autotune,
-    benchmark::sampling_for, benchmark::time_scale, best_of, find_optimum, search_loop,
+    ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, MAX_HORIZON, Metrics, PidOptions,
+    PlantError, Profile, Saturation, Trajectory, TransferFunction,
+};
+use pid_tune::identify::{Fit, Model, StepResponse, identify, model_for_rule};
+use pid_tune::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
+use pid_tune::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
+use pid_tune::{
+    AutotuneOptions, Grid, OptimumSearch, TuneError, autotune, benchmark::sampling_for, benchmark::time_scale, best_of,
+    find_optimum, search_loop,
 };
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
@@ -799,7 +802,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 let g = match &p.fits {
                     Some(fits) => model_for_rule(fits, rule, p.dt).and_then(|m| rule.gains(&m)),
                     None if p.tf.dead_time() < p.dt / 2.0 => {
-                        p.tf.clone().with_dead_time(p.dt / 2.0).and_then(|m| rule.gains(&m))
+                        p.tf.clone().with_dead_time(p.dt / 2.0).map_err(TuneError::from).and_then(|m| rule.gains(&m))
                     }
                     None => rule.gains(&p.tf),
                 };
@@ -913,21 +916,21 @@ fn relay_options(lp: &ClosedLoop, r: &RelayArgs) -> RelayOptions {
 }
 
 /// A relay test's error, on the flag to change.
-fn relay_failure<T>(o: &RelayOptions, e: PlantError) -> Result<T, Failure> {
+fn relay_failure<T>(o: &RelayOptions, e: TuneError) -> Result<T, Failure> {
     match &e {
-        PlantError::InvalidParameter { name: "relay amplitude", .. } => fail("--relay-amplitude", o.amplitude, e),
-        PlantError::InvalidParameter { name: "relay bias", .. } => {
+        TuneError::InvalidParameter { name: "relay amplitude", .. } => fail("--relay-amplitude", o.amplitude, e),
+        TuneError::InvalidParameter { name: "relay bias", .. } => {
             fail("--relay-bias", o.bias, format!("{e} (the levels are --relay-bias ± --relay-amplitude)"))
         }
-        PlantError::InvalidParameter { name: "relay hysteresis", .. } => fail("--hysteresis", o.hysteresis, e),
-        PlantError::InvalidParameter { name: "relay cycles", .. } => fail("--cycles", o.cycles, e),
-        PlantError::TooLarge { what: "relay max_samples", .. } => fail("--relay-max-samples", o.max_samples, e),
-        PlantError::NoLimitCycle { reason, .. } if reason.contains("did not settle") => fail(
+        TuneError::InvalidParameter { name: "relay hysteresis", .. } => fail("--hysteresis", o.hysteresis, e),
+        TuneError::InvalidParameter { name: "relay cycles", .. } => fail("--cycles", o.cycles, e),
+        TuneError::TooLarge { what: "relay max_samples", .. } => fail("--relay-max-samples", o.max_samples, e),
+        TuneError::NoLimitCycle { reason, .. } if reason.contains("did not settle") => fail(
             "--relay-max-samples",
             o.max_samples,
             format!("{e} (--relay-max-samples, or --hysteresis for a noisy measurement)"),
         ),
-        PlantError::NoLimitCycle { .. } => fail(
+        TuneError::NoLimitCycle { .. } => fail(
             "--relay",
             format!("(levels {} and {}, around y = {})", o.bias - o.amplitude, o.bias + o.amplitude, o.setpoint),
             format!("{e} (--relay-amplitude, --relay-bias, --hysteresis, --setpoint, --relay-max-samples)"),
@@ -1099,7 +1102,7 @@ fn tune(
             let bump = 0.1 * (lp.actuator().max() - lp.actuator().min());
             let o = emtd3::pretrained::PretrainedOptions::new(bump, n);
             let result = emtd3::pretrained::tune(&mut lp, &policy, &o).or_else(|e| match e {
-                emtd3::Emtd3Error::Plant(PlantError::InvalidParameter { name: "bump test drift", .. }) => {
+                emtd3::Emtd3Error::Tune(TuneError::InvalidParameter { name: "bump test drift", .. }) => {
                     let hint = "the policy needs a plant that settles after a bump; --method autotune does not";
                     fail("--method", "pretrained", format!("{e} ({hint})"))
                 }

@@ -2,6 +2,7 @@
 
 use nn_lite::NnError;
 use pid_plant::PlantError;
+use pid_tune::TuneError;
 use rl_core::RlError;
 
 /// What can go wrong configuring, training or checkpointing an agent, or tuning a loop.
@@ -43,15 +44,30 @@ pub enum Emtd3Error {
     /// A pretrained policy file that is not one this build can use.
     #[error("bad pretrained policy: {0}")]
     BadPolicy(String),
-    /// From the plant and loop.
+    /// From the plant and loop (also when it came through a tuner: a [`TuneError::Plant`] arrives
+    /// here unwrapped).
     #[error(transparent)]
     Plant(#[from] PlantError),
+    /// From a tuner, an experiment or an identification (`pid-tune`), other than a plant's own
+    /// error.
+    #[error(transparent)]
+    Tune(TuneError),
     /// From the networks.
     #[error(transparent)]
     Nn(#[from] NnError),
     /// From the RL core (spaces, buffers, the loop).
     #[error(transparent)]
     Rl(RlError),
+}
+
+impl From<TuneError> for Emtd3Error {
+    /// A plant's error that travelled through a tuner is matched as [`Emtd3Error::Plant`].
+    fn from(e: TuneError) -> Self {
+        match e {
+            TuneError::Plant(plant) => Emtd3Error::Plant(plant),
+            other => Emtd3Error::Tune(other),
+        }
+    }
 }
 
 impl From<RlError> for Emtd3Error {
@@ -64,9 +80,12 @@ impl From<RlError> for Emtd3Error {
             Ok(own) => *own,
             Err(other) => match other.downcast::<PlantError>() {
                 Ok(plant) => Emtd3Error::Plant(*plant),
-                Err(other) => match other.downcast::<NnError>() {
-                    Ok(nn) => Emtd3Error::Nn(*nn),
-                    Err(other) => Emtd3Error::Rl(rewrap(other)),
+                Err(other) => match other.downcast::<TuneError>() {
+                    Ok(tune) => Emtd3Error::from(*tune),
+                    Err(other) => match other.downcast::<NnError>() {
+                        Ok(nn) => Emtd3Error::Nn(*nn),
+                        Err(other) => Emtd3Error::Rl(rewrap(other)),
+                    },
                 },
             },
         };

@@ -247,7 +247,7 @@ fn a_family_step_with_a_nan_action_is_refused() {
 #[test]
 fn an_effort_beyond_max_effort_points_is_refused_before_allocating() {
     use emtd3::pretrained::{Effort, Features, normalised_optimum};
-    use pid_plant::family::{BumpScales, LoopRule, Member};
+    use pid_tune::family::{BumpScales, LoopRule, Member};
     let m = Member::new(2.0, 10.0, 3.0, 2.0, 5.0).unwrap();
     let test = m.bump_test().unwrap();
     let scales = BumpScales::of(&test).unwrap();

@@ -3,11 +3,12 @@
 
 use emtd3::Emtd3Error;
 use emtd3::pretrained::*;
-use pid_plant::family::{BumpScales, Family, LoopRule, Member};
 use pid_plant::{
-    ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Grid, NelderMeadOptions, OptimumSearch,
-    PidOptions, PlantError, Profile, Saturation, TransferFunction, find_optimum,
+    ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, PidOptions, PlantError, Profile, Saturation,
+    TransferFunction,
 };
+use pid_tune::family::{BumpScales, Family, LoopRule, Member};
+use pid_tune::{Grid, NelderMeadOptions, OptimumSearch, find_optimum};
 use rand::SeedableRng;
 use rl_core::Env;
 
@@ -163,7 +164,7 @@ fn bad_training_settings_are_refused_by_name() {
     let rule = LoopRule { samples_per_t63: 0.5, ..LoopRule::default() };
     assert!(matches!(
         FamilyEnv::new(FamilyEnvConfig { loop_rule: rule, ..FamilyEnvConfig::default() }),
-        Err(Emtd3Error::Plant(PlantError::InvalidParameter { name: "samples_per_t63", .. }))
+        Err(Emtd3Error::Tune(pid_tune::TuneError::InvalidParameter { name: "samples_per_t63", .. }))
     ));
     // A tampered checkpoint is refused by what is wrong with it.
     let mut t = FamilyTrainer::new(c.clone(), 0).unwrap();
@@ -233,7 +234,7 @@ fn tune_runs_exactly_its_budget_and_a_shorter_budget_is_a_prefix() {
     for budget in 1..=12 {
         let short = tune(&mut lp.clone(), &policy, &PretrainedOptions::new(1.0, budget)).unwrap();
         assert_eq!(short.experiments[..], long.experiments[..budget], "budget {budget}");
-        assert_eq!(short.best, pid_plant::best_of(&short.experiments).unwrap());
+        assert_eq!(short.best, pid_tune::best_of(&short.experiments).unwrap());
     }
     let one = &long.experiments[0];
     assert_eq!(one.gains, policy.env().features.gains(&long.scales, long.proposal).unwrap());
@@ -256,7 +257,7 @@ fn the_features_hardly_depend_on_the_bump_tests_sampling() {
         // The dead time exact (a real sensor samples the continuous output), not rounded.
         let p = DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
         let n = (20.0 * scales.t63 / dt) as usize;
-        let test = pid_plant::identify::StepResponse::new(dt, 1.0, p.simulate(&vec![1.0; n])).unwrap();
+        let test = pid_tune::identify::StepResponse::new(dt, 1.0, p.simulate(&vec![1.0; n])).unwrap();
         let mut out = vec![0.0; 25];
         f.bump_block(&test, &scales, 5.0, &mut out).unwrap();
         out
@@ -307,7 +308,9 @@ fn tune_refuses_bad_options_and_plants_it_cannot_scale_by_name() {
     let policy = PretrainedPolicy::embedded().unwrap();
     let (lp, _) = family_loop(&member());
     let name = |r: Result<PretrainedTune, Emtd3Error>| match r {
+        // The options are the tuner's own; the bump test's scales are pid-tune's.
         Err(Emtd3Error::Plant(PlantError::InvalidParameter { name, .. })) => name,
+        Err(Emtd3Error::Tune(pid_tune::TuneError::InvalidParameter { name, .. })) => name,
         other => panic!("{other:?}"),
     };
     let o = PretrainedOptions::new(1.0, 5);

@@ -82,14 +82,27 @@ impl<P: Plant> ClosedLoop<P> {
     /// The runs of `gains` in SIMD lanes into `out` (one slot each; `bound` not NaN), with
     /// `ring` as the lanes' delay line (sized here, kept by the caller to not allocate again);
     /// `false`, with nothing done, when the plant has no fixed-order linear kernel or the
-    /// setpoint comes near the divergence bound (see [`undecided_above`]).
+    /// setpoint comes near the divergence bound.
     ///
-    /// A lane's result is NaN when the lanes cannot decide it: its ISE passed
-    /// [`undecided_above`] (but not `bound`), so its output may have left the divergence bound.
+    /// A lane's result is NaN when the lanes cannot decide it: its ISE passed the lanes' own
+    /// threshold (below `bound`), beyond which its output may have left the divergence bound.
     /// The caller runs that gain triple one by one. Otherwise it is the scalar run's result, bit
     /// for bit: its ISE, or `+∞` where that run diverges or passes `bound`.
-    pub(crate) fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
-        debug_assert!(gains.len() == out.len() && !bound.is_nan());
+    ///
+    /// Searches that manage their own batches call it (`pid-tune`'s grid); [`ClosedLoop::ise_batch`]
+    /// is the whole job. Errors on `gains` and `out` of different lengths or a NaN `bound`
+    /// ([`PlantError::InvalidParameter`]).
+    pub fn simd_lanes(&self, gains: &[Gains], bound: f64, ring: &mut Vec<f64>, out: &mut [f64]) -> Result<bool> {
+        if gains.len() != out.len() {
+            return Err(PlantError::InvalidParameter {
+                name: "simd_lanes: gain triples",
+                value: gains.len() as f64,
+                expected: "as many as out's slots",
+            });
+        }
+        if bound.is_nan() {
+            return Err(PlantError::InvalidParameter { name: "bound", value: bound, expected: "not NaN" });
+        }
         self.simd_lanes_at(gains, bound, ring, out, Unit::Machine)
     }
 
@@ -865,35 +878,6 @@ mod tests {
             ClosedLoop::new(lp.plant().clone(), lp.actuator(), lp.options(), Profile::constant(6e11).unwrap(), 100)
                 .unwrap();
         assert!(!near.simd_lanes(&gains, f64::INFINITY, &mut Vec::new(), &mut [0.0; 20][..]).unwrap());
-    }
-
-    #[test]
-    fn find_optimum_in_lanes_finds_the_same_bits_as_one_by_one() {
-        let lp = crate::paper::closed_loop().unwrap();
-        let scalar = ClosedLoop::new(
-            OneByOne(lp.plant().clone()),
-            lp.actuator(),
-            lp.options(),
-            lp.setpoint().clone(),
-            lp.horizon(),
-        )
-        .unwrap();
-        let search = crate::OptimumSearch { grid: crate::Grid::Points(20_000), refine: None };
-        let (a, b) = (
-            crate::find_optimum(&lp, &crate::paper::case_i_box(), &search).unwrap(),
-            crate::find_optimum(&scalar, &crate::paper::case_i_box(), &search).unwrap(),
-        );
-        assert_eq!(a.grid_ise.to_bits(), b.grid_ise.to_bits());
-        assert_eq!(a.grid_gains, b.grid_gains);
-        // And the loop without `linear` answers `ise_batch` one by one with the same bits.
-        let gains = spread();
-        let (mut x, mut y) = (vec![0.0; gains.len()], vec![0.0; gains.len()]);
-        lp.clone().ise_batch(&gains, 5000.0, &mut x).unwrap();
-        scalar.clone().ise_batch(&gains, 5000.0, &mut y).unwrap();
-        assert_eq!(
-            x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-            y.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-        );
     }
 
     #[test]

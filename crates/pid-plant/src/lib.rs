@@ -1,7 +1,9 @@
 //! # pid-plant
 //!
 //! Plants, discrete PID controllers and closed-loop simulation for PID tuning — exact, fast,
-//! and with a clear error for anything malformed.
+//! and with a clear error for anything malformed. The tuning methods (rules, identification,
+//! relay tests, the optimum search, autotune, the benchmark batch) are the sibling crate
+//! `pid-tune`.
 //!
 //! * [`Gains`] — ideal-form PID gains (`Kp`; `τI`, `τD` in seconds), validated, with the parallel
 //!   form derived; [`GainBox`] — the search space, and the one place the τI floor lives.
@@ -16,19 +18,8 @@
 //! * [`ClosedLoop`] — any [`Plant`] under a PID for `K` samples into a reusable [`Trajectory`]
 //!   without allocating; [`Metrics`] — ISE, IAE, ITAE, overshoot, rise and settling time,
 //!   steady-state error, total variation of `u`.
-//! * [`tuning`] — SIMC, IMC, AMIGO, Ziegler–Nichols and Cohen–Coon on half-rule models.
-//! * [`find_optimum`] — the ISE-optimal gains in a box: dense grid (rayon, bit-identical at any
-//!   thread count) and a bounded [`nelder_mead`] polish.
 //! * [`batch`] — [`ClosedLoop::ise_batch`]: many gain triples on one loop at once, in SIMD lanes,
-//!   bit-identical to one run at a time (the grid search and random search use it).
-//! * [`identify`] — FOPDT, SOPDT and integrating models fitted to a recorded bump test;
-//!   [`autotune`] — bump or relay test → model → the model's best gains → a short search on the loop.
-//! * [`relay`] — relay-feedback autotuning: the experiment, the ultimate gain and period by the
-//!   describing function and refined by a fitted model, Ziegler–Nichols, Tyreus–Luyben and
-//!   AMIGO's rules from them.
-//! * [`family`] — a seeded family of second-order-plus-dead-time plants and the loop a bump
-//!   test alone sizes (for tuners judged, or trained, on many plants).
-//! * [`benchmark`] — Åström & Hägglund's benchmark batch, each plant with its loop.
+//!   bit-identical to one run at a time (the optimum search and random search use it).
 //! * [`paper`] — the paper's plant, loop and gain boxes.
 //!
 //! ## The closed-loop convention
@@ -62,29 +53,20 @@
 #[doc = include_str!("../README.md")]
 pub struct ReadmeDoctests;
 
-mod autotune;
 pub mod batch;
-pub mod benchmark;
 mod closed_loop;
 mod dead_time;
 mod discrete;
 mod error;
 mod expm;
-pub mod family;
 mod gain_box;
 mod gains;
-pub mod identify;
 mod metrics;
-mod optimum;
 pub mod paper;
 mod pid;
 mod plant;
-pub mod relay;
 mod saturation;
 mod tf;
-pub mod tuning;
-
-pub use autotune::{Autotune, AutotuneOptions, Experiment, Start, autotune, best_of, search_loop};
 pub use closed_loop::{ClosedLoop, DIVERGENCE_BOUND, Disturbance, DisturbanceInput, MAX_HORIZON, Profile, Trajectory};
 pub use dead_time::DeadTime;
 pub use discrete::{DelayRounding, DiscretePlant, Discretisation, MAX_DELAY_SAMPLES};
@@ -93,11 +75,7 @@ pub use expm::expm;
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::Gains;
 pub use metrics::Metrics;
-pub use optimum::{
-    Grid, MAX_GRID_POINTS, MAX_NELDER_MEAD_DIM, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch,
-    find_optimum, nelder_mead,
-};
 pub use pid::{AntiWindup, DerivativeOn, IntegralSum, Pid, PidOptions};
 pub use plant::{Feedback, MeasurementNoise, Plant};
 pub use saturation::Saturation;
-pub use tf::{StateSpace, TransferFunction};
+pub use tf::{StateSpace, TransferFunction, modulus};

@@ -55,7 +55,7 @@ pub trait Plant {
     }
 
     /// This plant as an exactly discretised linear plant, if it is one: searches such as
-    /// [`crate::find_optimum`] and [`crate::ClosedLoop::ise_batch`] then run many gains at once in
+    /// `pid_tune::find_optimum` and [`crate::ClosedLoop::ise_batch`] then run many gains at once in
     /// SIMD lanes ([`crate::batch`]). Default `None`; [`crate::DiscretePlant`] returns itself.
     fn linear(&self) -> Option<&crate::DiscretePlant> {
         None

@@ -59,7 +59,7 @@ impl From<TransferFunction> for TransferFunctionRepr {
 /// differs between x86-64 and aarch64); this one scales by the larger part first, so it neither
 /// overflows nor underflows where the modulus itself does not. Within 2 ulp of glibc's `hypot`
 /// (a division, `√(1 + r²)` and one product, each rounded once; tested on random arguments).
-pub(crate) fn modulus(re: f64, im: f64) -> f64 {
+pub fn modulus(re: f64, im: f64) -> f64 {
     let (a, b) = (re.abs(), im.abs());
     if a.is_infinite() || b.is_infinite() {
         return f64::INFINITY; // even with a NaN part, as `hypot`
@@ -195,8 +195,15 @@ impl TransferFunction {
         (re * c - im * s, re * s + im * c)
     }
 
-    /// `N(jω)/D(jω)`, without the dead time.
-    pub(crate) fn rational_response(&self, omega: f64) -> (f64, f64) {
+    /// `N(jω)/D(jω)`, without the dead time, as `(re, im)`.
+    ///
+    /// ```
+    /// use pid_plant::TransferFunction;
+    /// let g = TransferFunction::fopdt(1.0, 1.0, 3.0)?;     // e^{−3s}/(s + 1)
+    /// assert_eq!(g.rational_response(1.0), (0.5, -0.5));  // 1/(1 + j)
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn rational_response(&self, omega: f64) -> (f64, f64) {
         // Horner in complex arithmetic: p ← p·(jω) + c.
         let horner = |c: &[f64]| c.iter().fold((0.0, 0.0), |(re, im), &v| (v - im * omega, re * omega));
         let (n, d) = (horner(&self.num), horner(&self.den));

@@ -188,26 +188,6 @@ fn first_order_open_loop_metrics_match_closed_form() {
 }
 
 #[test]
-fn classical_rules_on_the_paper_plant() {
-    let g = paper::plant().unwrap();
-    let f = tuning::Fopdt::half_rule(&g).unwrap();
-    assert_relative_eq!(f.tau, 7.5, max_relative = 1e-6);
-    assert_relative_eq!(f.theta, 12.5, max_relative = 1e-6);
-    let zn = tuning::Rule::ZieglerNichols.gains(&g).unwrap();
-    assert_relative_eq!(zn.kp(), 1.2 * 7.5 / (0.3 * 12.5), max_relative = 1e-6);
-    assert_relative_eq!(zn.ti(), 25.0, max_relative = 1e-6);
-    let imc = tuning::Rule::Imc { lambda: Some(5.0) }.gains(&g).unwrap();
-    assert_relative_eq!(imc.kp(), (15.0 + 12.5) / (0.3 * (10.0 + 12.5)), max_relative = 1e-6);
-    assert_relative_eq!(imc.td(), 7.5 * 12.5 / 27.5, max_relative = 1e-6);
-    let mut lp = paper::closed_loop().unwrap();
-    let mut t = Trajectory::default();
-    for rule in tuning::Rule::ALL {
-        let ise = lp.simulate(rule.gains(&g).unwrap(), &mut t).unwrap();
-        assert!(ise.is_finite() && ise > 0.0, "{}: {ise}", rule.name());
-    }
-}
-
-#[test]
 fn the_integral_in_seconds_is_the_papers_plain_sum_bit_for_bit_at_dt_1() {
     let paper = paper::closed_loop().unwrap();
     assert_eq!(paper.options(), PidOptions::paper());

@@ -100,12 +100,6 @@ fn loop_and_box_errors() {
     ));
     assert!(matches!(Profile::steps(0.0, &[(5, 1.0), (5, 2.0)]), Err(PlantError::InvalidParameter { .. })));
     assert!(matches!(Profile::constant(f64::NAN), Err(PlantError::InvalidParameter { .. })));
-    let lp = paper::closed_loop().unwrap();
-    let s = OptimumSearch::with_step([0.0, 1.0, 1.0]);
-    assert!(matches!(
-        find_optimum(&lp, &paper::case_i_box(), &s),
-        Err(PlantError::InvalidParameter { name: "step kp", .. })
-    ));
 }
 
 #[test]
@@ -126,24 +120,6 @@ fn a_box_keeps_its_tau_i_floor_inside_it() {
     assert_eq!(paper::case_ii_box().ti_floor(), DEFAULT_TI_FLOOR);
     let round_trip: GainBox = serde_json::from_str(&serde_json::to_string(&fast).unwrap()).unwrap();
     assert_eq!(round_trip, fast);
-}
-
-#[test]
-fn the_loop_rules_sampling_refuses_what_it_cannot_sample() {
-    use pid_plant::benchmark::sampling;
-    // A zero leading more than the lag lags: T = 1 − 10 < 0.
-    let lead = TransferFunction::new(&[10.0, 1.0], &[1.0, 1.0]).unwrap();
-    assert!(matches!(sampling(&lead), Err(PlantError::InvalidParameter { name: "average residence time", .. })));
-    // A dead time far below T/40 is a sample of its own: 20 T/θ samples, too many.
-    let tiny = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap().with_dead_time(1e-9).unwrap();
-    assert!(matches!(sampling(&tiny), Err(PlantError::TooLarge { what: "horizon (samples)", .. })));
-    // Every plant of the batch is sampled by it, and its loop keeps that sampling.
-    for p in benchmark::batch().unwrap() {
-        let (dt, horizon) = sampling(&p.plant).unwrap();
-        let (lp, _) = p.setup().unwrap();
-        assert_eq!((lp.dt().to_bits(), lp.horizon()), (dt.to_bits(), horizon), "{}", p.name);
-        assert!((horizon as f64 * dt / benchmark::residence_time(&p.plant) - 20.0).abs() < 1e-9, "{}", p.name);
-    }
 }
 
 #[test]
@@ -171,27 +147,7 @@ fn an_unstable_loop_reports_divergence_not_nan() {
 }
 
 #[test]
-fn tuning_rule_errors() {
-    // (s + 1)/(s + 1)²: the zero cancels one lag, leaving 1/(s + 1) without dead time, which
-    // AMIGO's formula divides by.
-    let zero = TransferFunction::new(&[1.0, 1.0], &[1.0, 2.0, 1.0]).unwrap();
-    assert!(matches!(tuning::Rule::Amigo.gains(&zero), Err(PlantError::InvalidParameter { name: "theta", .. })));
-    let osc = TransferFunction::new(&[1.0], &[1.0, 0.2, 1.0]).unwrap().with_dead_time(1.0).unwrap();
-    assert!(matches!(tuning::Rule::Amigo.gains(&osc), Err(PlantError::NotReducible { .. })));
-    let no_delay = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap();
-    assert!(matches!(
-        tuning::Rule::ZieglerNichols.gains(&no_delay),
-        Err(PlantError::InvalidParameter { name: "theta", .. })
-    ));
-}
-
-#[test]
 fn sizes_are_refused_before_anything_is_allocated() {
-    // A simplex of 10⁵ dimensions is 80 GB: refused.
-    let n = MAX_NELDER_MEAD_DIM + 1;
-    let (x0, step, lo, hi) = (vec![0.0; n], vec![0.1; n], vec![-1.0; n], vec![1.0; n]);
-    let r = nelder_mead(|_| 0.0, &x0, &step, &lo, &hi, NelderMeadOptions::default());
-    assert!(matches!(r, Err(PlantError::TooLarge { what: "nelder_mead dimension", .. })));
     // A delay line of 2⁴⁰ samples is 8 TiB: refused, as the plants' own delays are.
     assert!(matches!(DeadTime::new(1 << 40), Err(PlantError::TooLarge { what: "delay (samples)", .. })));
     assert_eq!(DeadTime::new(MAX_DELAY_SAMPLES).unwrap().delay(), MAX_DELAY_SAMPLES);
@@ -213,69 +169,6 @@ fn sizes_are_refused_before_anything_is_allocated() {
         ClosedLoop::new(p, sat, PidOptions::default(), sp, 100_000_000_000),
         Err(PlantError::TooLarge { what: "horizon (samples)", .. })
     ));
-    // A grid step of 1e-9 would run for ever, 1e-300 used to report a divergence.
-    for step in [1e-9, 1e-300] {
-        assert!(matches!(
-            find_optimum(&lp, &paper::case_i_box(), &OptimumSearch::with_step([step; 3])),
-            Err(PlantError::TooLarge { what: "grid points", .. })
-        ));
-    }
-    assert!(matches!(
-        find_optimum(&lp, &paper::case_i_box(), &OptimumSearch { grid: Grid::Points(usize::MAX), refine: None }),
-        Err(PlantError::TooLarge { .. })
-    ));
-}
-
-#[test]
-fn a_grid_that_would_answer_the_wrong_question_is_refused() {
-    let lp = paper::closed_loop().unwrap();
-    // A step longer than the box searched one corner and called it the optimum.
-    assert!(matches!(
-        find_optimum(&lp, &paper::case_i_box(), &OptimumSearch::with_step([20.0, 1.0, 1.0])),
-        Err(PlantError::InvalidParameter { name: "step kp", .. })
-    ));
-    assert!(matches!(
-        find_optimum(&lp, &paper::case_i_box(), &OptimumSearch { grid: Grid::Points(7), refine: None }),
-        Err(PlantError::InvalidParameter { name: "grid points", .. })
-    ));
-    // A degenerate box (one point) is one run, not an error.
-    let point = GainBox::new([2.0, 10.0, 3.0], [2.0, 10.0, 3.0]).unwrap();
-    let opt = find_optimum(&lp, &point, &OptimumSearch { grid: Grid::Points(1), refine: None }).unwrap();
-    assert_eq!((opt.grid_points, opt.gains.to_array()), (1, [2.0, 10.0, 3.0]));
-    // A loop that diverges for every gain in the box says so.
-    let tf = TransferFunction::new(&[1.0], &[1.0, -0.5]).unwrap().with_dead_time(5.0).unwrap();
-    let p = DiscretePlant::new(&tf, 1.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
-    let runaway = ClosedLoop::new(
-        p,
-        Saturation::new(-1e9, 1e9).unwrap(),
-        PidOptions::default(),
-        Profile::constant(1.0).unwrap(),
-        2000,
-    )
-    .unwrap();
-    let strong = GainBox::new([50.0, 0.0, 0.0], [60.0, 0.1, 0.0]).unwrap();
-    assert!(matches!(
-        find_optimum(&runaway, &strong, &OptimumSearch { grid: Grid::Points(4), refine: None }),
-        Err(PlantError::NoStableGains { points: 4 })
-    ));
-}
-
-#[test]
-fn rules_name_the_real_reason_they_do_not_apply() {
-    let reason = |num: &[f64], den: &[f64]| match tuning::Rule::Amigo
-        .gains(&TransferFunction::new(num, den).unwrap().with_dead_time(1.0).unwrap())
-    {
-        Err(PlantError::NotReducible { reason }) => reason,
-        other => panic!("expected NotReducible, got {other:?}"),
-    };
-    assert!(reason(&[1.0], &[1.0, -0.5]).contains("unstable"), "an unstable plant is not a gain-sign problem");
-    assert!(reason(&[1.0], &[5.0, 1.0, 0.0]).contains("integrating"));
-    assert!(reason(&[1.0], &[1.0, 0.2, 1.0]).contains("complex"));
-    assert!(reason(&[-1.0], &[5.0, 1.0]).contains("positive process gain"));
-    assert!(reason(&[1.0, 0.2, 1.0], &[1.0, 3.0, 3.0, 1.0]).contains("complex zeros"));
-    assert!(reason(&[1.0, 0.0], &[1.0, 3.0, 3.0, 1.0]).contains("zero at s = 0"));
-    assert!(reason(&[1.0], &[1.0, 1.0, 0.0, 0.0]).contains("more than one pole at s = 0"));
-    assert!(matches!(TransferFunction::new(&[0.0], &[1.0, 1.0]), Err(PlantError::ZeroNumerator)));
 }
 
 #[test]
@@ -354,38 +247,4 @@ fn back_calculation_with_tracking_time_at_most_half_dt_is_refused() {
         ClosedLoop::new(plant, Saturation::new(-20.0, 100.0).unwrap(), bc(0.5), Profile::constant(1.0).unwrap(), 50);
     assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
     assert!(lp.with_options(bc(2.0)).is_ok());
-}
-
-#[test]
-fn nelder_mead_refuses_a_non_finite_start() {
-    let f = |x: &[f64]| x[0] * x[0];
-    for x0 in [f64::NAN, f64::INFINITY] {
-        let r = nelder_mead(f, &[x0], &[0.1], &[-1.0], &[1.0], NelderMeadOptions::default());
-        assert!(matches!(r, Err(PlantError::InvalidParameter { name: "nelder_mead x0", .. })), "x0 = {x0}");
-    }
-    let r = nelder_mead(f, &[0.5], &[f64::NAN], &[-1.0], &[1.0], NelderMeadOptions::default());
-    assert!(matches!(r, Err(PlantError::InvalidParameter { name: "nelder_mead step", .. })));
-    let r = nelder_mead(f, &[0.5], &[0.1], &[f64::NAN], &[1.0], NelderMeadOptions::default());
-    assert!(matches!(r, Err(PlantError::InvalidGainBox { dim: 0, .. })));
-}
-
-#[test]
-fn step_data_with_a_non_finite_entry_is_refused_with_its_row() {
-    use pid_plant::identify::StepResponse;
-    let t: Vec<f64> = (0..40).map(|n| n as f64).collect();
-    let u: Vec<f64> = t.iter().map(|&t| if t < 5.0 { 1.0 } else { 1.5 }).collect();
-    let y: Vec<f64> = t.iter().map(|&t| if t < 5.0 { 0.0 } else { 1.0 - (-(t - 5.0) / 4.0).exp() }).collect();
-    assert!(StepResponse::from_samples(&t, &u, &y).is_ok());
-    let mut bad_t = t.clone();
-    bad_t[7] = f64::NAN;
-    let r = StepResponse::from_samples(&bad_t, &u, &y);
-    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data t", index: 7, .. })), "{r:?}");
-    let mut bad_u = u.clone();
-    bad_u[2] = f64::INFINITY;
-    let r = StepResponse::from_samples(&t, &bad_u, &y);
-    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data u", index: 2, .. })), "{r:?}");
-    let mut bad_y = y.clone();
-    bad_y[1] = f64::NAN;
-    let r = StepResponse::from_samples(&t, &u, &bad_y);
-    assert!(matches!(r, Err(PlantError::NonFiniteCoefficient { which: "step data y", index: 1, .. })), "{r:?}");
 }

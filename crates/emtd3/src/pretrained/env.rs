@@ -1,8 +1,9 @@
 //! The family environment: one episode is one plant of a [`Family`], tuned in a few runs.
 
-use pid_plant::family::{BumpScales, Family, LoopRule, Member};
-use pid_plant::identify::StepResponse;
-use pid_plant::{ClosedLoop, Gains, NelderMeadOptions, Plant, Trajectory, nelder_mead};
+use pid_plant::{ClosedLoop, Gains, Plant, Trajectory};
+use pid_tune::family::{BumpScales, Family, LoopRule, Member};
+use pid_tune::identify::StepResponse;
+use pid_tune::{NelderMeadOptions, nelder_mead};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rl_core::{BoxSpace, Env, RlError, Step};
@@ -87,7 +88,7 @@ pub struct NormalisedOptimum {
 ///
 /// ```
 /// use emtd3::pretrained::{normalised_optimum, Effort, Features};
-/// use pid_plant::family::{BumpScales, LoopRule, Member};
+/// use pid_tune::family::{BumpScales, LoopRule, Member};
 /// let m = Member::new(2.0, 10.0, 3.0, 2.0, 5.0)?;
 /// let test = m.bump_test()?;
 /// let scales = BumpScales::of(&test)?;

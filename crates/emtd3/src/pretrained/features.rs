@@ -1,9 +1,9 @@
 //! What the pretrained policy sees and what its actions mean: everything normalised by the bump
 //! test's `K̂` and `T̂₆₃`, so one policy serves plants of any gain and time scale.
 
-use pid_plant::family::BumpScales;
-use pid_plant::identify::StepResponse;
 use pid_plant::{ClosedLoop, Gains, Plant, Trajectory};
+use pid_tune::family::BumpScales;
+use pid_tune::identify::StepResponse;
 use rl_core::BoxSpace;
 use serde::{Deserialize, Serialize};
 

@@ -5,7 +5,7 @@
 //!   `K̂`; the loop's headroom; optionally its last run) and what its actions mean
 //!   (`ln Kp·K̂`, `ln τI/T̂₆₃`, `τD/T̂₆₃`).
 //! * [`FamilyEnv`] — an [`rl_core::Env`] whose episode is one plant of a
-//!   [`pid_plant::family::Family`]; the reward is `−ln(ISE/I_ref)` against the plant's reference
+//!   [`pid_tune::family::Family`]; the reward is `−ln(ISE/I_ref)` against the plant's reference
 //!   ISE ([`normalised_optimum`]).
 //! * [`FamilyTrainer`] — the agent ([`crate::Emtd3`]; TD3 and SAC too) over many environments
 //!   stepped in parallel, bit-identical per seed at any thread count on one machine (faer picks

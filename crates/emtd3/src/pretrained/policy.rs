@@ -167,7 +167,7 @@ impl PretrainedPolicy {
     /// # Ok::<(), emtd3::Emtd3Error>(())
     /// ```
     pub fn envelope(&self, members: usize) -> Result<Vec<[f64; 2]>> {
-        use pid_plant::family::BumpScales;
+        use pid_tune::family::BumpScales;
         if members == 0 || members > 1_000_000 {
             return Err(Emtd3Error::InvalidConfig {
                 what: "envelope members",

@@ -1,8 +1,9 @@
 //! `pretrained::tune`: a bump test, the policy's proposal, then a short refinement — on any plant.
 
-use pid_plant::family::BumpScales;
-use pid_plant::identify::StepResponse;
-use pid_plant::{ClosedLoop, Experiment, NelderMeadOptions, Plant, PlantError, Trajectory, best_of, nelder_mead};
+use pid_plant::{ClosedLoop, Plant, PlantError, Trajectory};
+use pid_tune::family::BumpScales;
+use pid_tune::identify::StepResponse;
+use pid_tune::{Experiment, Experiments, NelderMeadOptions, best_of, nelder_mead};
 use serde::{Deserialize, Serialize};
 
 use super::env::{FamilyEnv, headroom};
@@ -59,7 +60,7 @@ pub struct PretrainedTune {
     /// The bump-test features outside the range the policy was trained on
     /// ([`PretrainedPolicy::training_envelope`], widened by 0.02): empty for a
     /// plant like the family's; otherwise the proposal is an extrapolation — check it, or use
-    /// `pid_plant::autotune`.
+    /// `pid_tune::autotune`.
     pub outside_family: Vec<OutsideFamily>,
 }
 
@@ -88,8 +89,8 @@ pub struct OutsideFamily {
 }
 
 /// Samples at rest, input 0, averaged into the bump test's baseline before the step (the same
-/// as [`pid_plant::autotune`]'s, [`pid_plant::identify::REST_SAMPLES`]).
-pub const REST_SAMPLES: usize = pid_plant::identify::REST_SAMPLES;
+/// as [`pid_tune::autotune`]'s, [`pid_tune::identify::REST_SAMPLES`]).
+pub const REST_SAMPLES: usize = pid_tune::identify::REST_SAMPLES;
 
 /// How far past the training range a feature may go before it is reported.
 const ENVELOPE_MARGIN: f64 = 0.02;
@@ -106,12 +107,12 @@ const ENVELOPE_MARGIN: f64 = 0.02;
 ///    action's coordinates, simplex `options.simplex`.
 ///
 /// Everything runs through the [`Plant`] trait. The answer is the best run; the policy was
-/// trained on loops sized by its [`pid_plant::family::LoopRule`] (`Δt = T̂₆₃/20`, a setpoint step
+/// trained on loops sized by its [`pid_tune::family::LoopRule`] (`Δt = T̂₆₃/20`, a setpoint step
 /// from rest over `15 T̂₆₃`), and on other loops its proposal is the same gains in seconds.
 ///
 /// ```
 /// use emtd3::pretrained::{tune, PretrainedOptions, PretrainedPolicy};
-/// use pid_plant::family::{LoopRule, Member};
+/// use pid_tune::family::{LoopRule, Member};
 /// let m = Member::new(2.0, 30.0, 8.0, 6.0, 5.0)?;              // 2e^{−6s}/((30s+1)(8s+1))
 /// let mut lp = LoopRule::default().closed_loop(&m, &m.bump_test()?)?;
 /// let policy = PretrainedPolicy::embedded()?;

@@ -16,18 +16,19 @@
 //! | Cohen–Coon | FOPDT | `Kp = (τ/(Kθ))(4/3 + θ/(4τ))`, `τI = θ(32+6θ/τ)/(13+8θ/τ)`, `τD = 4θ/(11+2θ/τ)` | Cohen & Coon, *Trans. ASME* 75 (1953) |
 //!
 //! ```
-//! use pid_plant::{paper, tuning::Rule};
+//! use pid_plant::paper;
+//! use pid_tune::tuning::Rule;
 //! let g = Rule::Simc { tau_c: None }.gains(&paper::plant()?)?;
 //! // SOPDT (K, τ₁, τ₂, θ) = (0.3, 5, 5, 10), τc = 10: Kc = 5/6, τI = 5, τD = 5 (series).
 //! assert!((g.kp() - 5.0 / 3.0).abs() < 1e-6 && (g.ti() - 10.0).abs() < 1e-6 && (g.td() - 2.5).abs() < 1e-6);
-//! # Ok::<(), pid_plant::PlantError>(())
+//! # Ok::<(), pid_tune::TuneError>(())
 //! ```
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{PlantError, Result};
-use crate::gains::Gains;
-use crate::tf::{TransferFunction, modulus};
+use crate::error::{Result, TuneError};
+use pid_plant::Gains;
+use pid_plant::{TransferFunction, modulus};
 
 /// First order plus dead time `K e^{−θs}/(τs + 1)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -90,13 +91,14 @@ pub struct Underdamped {
 /// `(−T₀s + 1)` adds `T₀` to the dead time.
 ///
 /// ```
-/// use pid_plant::{tuning::Reduction, TransferFunction};
+/// use pid_plant::TransferFunction;
+/// use pid_tune::tuning::Reduction;
 /// // (1 − 0.5 s)/(s + 1)³: three equal lags, and a zero that acts as 0.5 s of dead time.
 /// let g = TransferFunction::new(&[-0.5, 1.0], &[1.0, 3.0, 3.0, 1.0])?;
 /// let r = Reduction::of(&g)?;
 /// assert_eq!((r.taus.len(), r.integrating), (3, false));
 /// assert!(r.taus.iter().all(|t| (t - 1.0).abs() < 1e-9) && (r.theta - 0.5).abs() < 1e-9);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Reduction {
@@ -149,7 +151,7 @@ fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
 impl Reduction {
     /// Takes `tf` apart, or says why no rule here covers it.
     pub fn of(tf: &TransferFunction) -> Result<Self> {
-        let not = |reason| Err(PlantError::NotReducible { reason });
+        let not = |reason| Err(TuneError::NotReducible { reason });
         let (num, den) = (tf.numerator(), tf.denominator());
         // Poles at s = 0: exact zero coefficients at the end of the denominator.
         let at_origin = den.iter().rev().take_while(|&&c| c == 0.0).count();
@@ -227,17 +229,17 @@ impl Reduction {
 
     fn self_regulating(&self) -> Result<()> {
         if self.integrating {
-            return Err(PlantError::NotReducible {
+            return Err(TuneError::NotReducible {
                 reason: "the plant is integrating (a pole at s = 0); this rule needs a self-regulating plant",
             });
         }
         if self.complex.is_some() {
-            return Err(PlantError::NotReducible {
+            return Err(TuneError::NotReducible {
                 reason: "the plant has complex poles; of the rules here only SIMC's second-order rule covers them",
             });
         }
         if self.taus.is_empty() {
-            return Err(PlantError::NotReducible { reason: "a static gain has no time constant" });
+            return Err(TuneError::NotReducible { reason: "a static gain has no time constant" });
         }
         Ok(())
     }
@@ -273,19 +275,20 @@ impl Ipdt {
     /// `τ = τ₁ + τ₂/2`, `θ = θ₀ + τ₂/2 + Σ_{i≥3} τᵢ` over the lags.
     ///
     /// ```
-    /// use pid_plant::{tuning::Ipdt, TransferFunction};
+    /// use pid_plant::TransferFunction;
+    /// use pid_tune::tuning::Ipdt;
     /// let g = TransferFunction::new(&[0.2], &[5.0, 1.0, 0.0])?.with_dead_time(3.0)?; // 0.2 e^{−3s}/(s(5s+1))
     /// let m = Ipdt::half_rule(&g)?;
     /// assert!((m.gain - 0.2).abs() < 1e-12 && (m.tau - 5.0).abs() < 1e-9 && m.theta == 3.0);
-    /// # Ok::<(), pid_plant::PlantError>(())
+    /// # Ok::<(), pid_tune::TuneError>(())
     /// ```
     pub fn half_rule(tf: &TransferFunction) -> Result<Self> {
         let r = Reduction::of(tf)?;
         if !r.integrating {
-            return Err(PlantError::NotReducible { reason: "the plant is not integrating" });
+            return Err(TuneError::NotReducible { reason: "the plant is not integrating" });
         }
         if r.complex.is_some() {
-            return Err(PlantError::NotReducible { reason: "an integrating plant with complex poles is not covered" });
+            return Err(TuneError::NotReducible { reason: "an integrating plant with complex poles is not covered" });
         }
         let t = &r.taus;
         let t2 = t.get(1).copied().unwrap_or(0.0);
@@ -299,7 +302,7 @@ impl Underdamped {
     pub fn of(tf: &TransferFunction) -> Result<Self> {
         let r = Reduction::of(tf)?;
         let Some((tau0, zeta)) = r.complex.filter(|_| !r.integrating) else {
-            return Err(PlantError::NotReducible { reason: "the plant has no complex pole pair" });
+            return Err(TuneError::NotReducible { reason: "the plant has no complex pole pair" });
         };
         Ok(Self { gain: r.gain, tau0, zeta, theta: r.theta + r.taus.iter().sum::<f64>() })
     }
@@ -347,7 +350,7 @@ fn positive(name: &'static str, v: f64) -> Result<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(PlantError::InvalidParameter { name, value: v, expected: "a finite value > 0" })
+        Err(TuneError::InvalidParameter { name, value: v, expected: "a finite value > 0" })
     }
 }
 
@@ -355,21 +358,21 @@ fn positive(name: &'static str, v: f64) -> Result<f64> {
 /// `Kp = Kc(1 + τD/τI)`, `τI' = τI + τD`, `τD' = τI τD/(τI + τD)`.
 ///
 /// ```
-/// let g = pid_plant::tuning::series_to_ideal(1.0, 4.0, 1.0)?;
+/// let g = pid_tune::tuning::series_to_ideal(1.0, 4.0, 1.0)?;
 /// assert_eq!(g.to_array(), [1.25, 5.0, 0.8]);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn series_to_ideal(kc: f64, ti: f64, td: f64) -> Result<Gains> {
-    Gains::new(kc * (1.0 + td / ti), ti + td, ti * td / (ti + td))
+    Ok(Gains::new(kc * (1.0 + td / ti), ti + td, ti * td / (ti + td))?)
 }
 
 impl Rule {
     /// The rule's ideal-form gains for `plant`.
     ///
-    /// Errors with [`PlantError::NotReducible`] naming the reason when the plant is outside the
+    /// Errors with [`TuneError::NotReducible`] naming the reason when the plant is outside the
     /// rule's model (see [`Reduction::of`]: unstable, more than one integrator or complex pair,
     /// complex zeros, a non-positive gain; an integrating or complex-pole plant for the
-    /// first-order rules), and [`PlantError::InvalidParameter`] when a rule needs a dead time
+    /// first-order rules), and [`TuneError::InvalidParameter`] when a rule needs a dead time
     /// `θ > 0` (and `τc = θ` by default for SIMC) or a parameter is out of domain.
     pub fn gains(&self, plant: &TransferFunction) -> Result<Gains> {
         match *self {
@@ -380,7 +383,7 @@ impl Rule {
                     let m = Ipdt::half_rule(plant)?;
                     let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
                     let (kc, ti) = (1.0 / (m.gain * (tau_c + m.theta)), 4.0 * (tau_c + m.theta));
-                    return if m.tau > 0.0 { series_to_ideal(kc, ti, m.tau) } else { Gains::new(kc, ti, 0.0) };
+                    return if m.tau > 0.0 { series_to_ideal(kc, ti, m.tau) } else { Ok(Gains::new(kc, ti, 0.0)?) };
                 }
                 if r.complex.is_some() {
                     // k e^{−θs}/(τ₀²s² + 2ζτ₀s + 1): Kc = 2ζτ₀/(k(τc + θ)), τI = min(2ζτ₀, 4(τc + θ)),
@@ -388,32 +391,32 @@ impl Rule {
                     let m = Underdamped::of(plant)?;
                     let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
                     let kc = 2.0 * m.zeta * m.tau0 / (m.gain * (tau_c + m.theta));
-                    return Gains::new(
+                    return Ok(Gains::new(
                         kc,
                         (2.0 * m.zeta * m.tau0).min(4.0 * (tau_c + m.theta)),
                         m.tau0 / (2.0 * m.zeta),
-                    );
+                    )?);
                 }
                 let m = Sopdt::half_rule(plant)?;
                 let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
                 let kc = m.tau1 / (m.gain * (tau_c + m.theta));
                 let ti = m.tau1.min(4.0 * (tau_c + m.theta));
-                if m.tau2 > 0.0 { series_to_ideal(kc, ti, m.tau2) } else { Gains::new(kc, ti, 0.0) }
+                if m.tau2 > 0.0 { series_to_ideal(kc, ti, m.tau2) } else { Ok(Gains::new(kc, ti, 0.0)?) }
             }
             Rule::Imc { lambda } => {
                 let m = Fopdt::half_rule(plant)?;
                 let lambda = positive("lambda", lambda.unwrap_or(m.theta))?;
                 let (k, t, th) = (m.gain, m.tau, m.theta);
-                Gains::new((2.0 * t + th) / (k * (2.0 * lambda + th)), t + th / 2.0, t * th / (2.0 * t + th))
+                Ok(Gains::new((2.0 * t + th) / (k * (2.0 * lambda + th)), t + th / 2.0, t * th / (2.0 * t + th))?)
             }
             Rule::Amigo => {
                 let m = Fopdt::half_rule(plant)?;
                 let (k, t, l) = (m.gain, m.tau, positive("theta", m.theta)?);
-                Gains::new(
+                Ok(Gains::new(
                     (0.2 + 0.45 * t / l) / k,
                     l * (0.4 * l + 0.8 * t) / (l + 0.1 * t),
                     0.5 * l * t / (0.3 * l + t),
-                )
+                )?)
             }
             Rule::ZieglerNichols => {
                 // The reaction curve's slope times delay: a = Kθ/τ (self-regulating), a = K'θ
@@ -421,21 +424,21 @@ impl Rule {
                 if Reduction::of(plant)?.integrating {
                     let m = Ipdt::half_rule(plant)?;
                     let l = positive("theta", m.theta + m.tau)?;
-                    return Gains::new(1.2 / (m.gain * l), 2.0 * l, 0.5 * l);
+                    return Ok(Gains::new(1.2 / (m.gain * l), 2.0 * l, 0.5 * l)?);
                 }
                 let m = Fopdt::half_rule(plant)?;
                 let l = positive("theta", m.theta)?;
-                Gains::new(1.2 * m.tau / (m.gain * l), 2.0 * l, 0.5 * l)
+                Ok(Gains::new(1.2 * m.tau / (m.gain * l), 2.0 * l, 0.5 * l)?)
             }
             Rule::CohenCoon => {
                 let m = Fopdt::half_rule(plant)?;
                 let (k, t, l) = (m.gain, m.tau, positive("theta", m.theta)?);
                 let r = l / t;
-                Gains::new(
+                Ok(Gains::new(
                     (t / (k * l)) * (4.0 / 3.0 + r / 4.0),
                     l * (32.0 + 6.0 * r) / (13.0 + 8.0 * r),
                     4.0 * l / (11.0 + 2.0 * r),
-                )
+                )?)
             }
         }
     }

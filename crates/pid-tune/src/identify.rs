@@ -7,21 +7,22 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{PlantError, Result, check_dt};
+use crate::error::{Result, TuneError, check_dt};
 use crate::optimum::{NelderMeadOptions, nelder_mead};
-use crate::tf::TransferFunction;
 use crate::tuning::{Fopdt, Ipdt, Sopdt};
+use pid_plant::TransferFunction;
 
 /// A recorded open-loop step response: `y[n]` is the output's change from its value before the
 /// step, at `t = n Δt` after a step of size `step` in the input applied at `t = 0`.
 ///
 /// ```
-/// use pid_plant::{identify::StepResponse, DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_tune::identify::StepResponse;
 /// let g = TransferFunction::fopdt(2.0, 5.0, 1.5)?;
 /// let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
 /// let r = StepResponse::new(0.5, 0.1, p.simulate(&[0.1; 100]))?;
 /// assert_eq!(r.len(), 100);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StepResponse {
@@ -36,21 +37,21 @@ impl StepResponse {
     pub fn new(dt: f64, step: f64, y: Vec<f64>) -> Result<Self> {
         let dt = check_dt(dt)?;
         if !(step.is_finite() && step != 0.0) {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "step size",
                 value: step,
                 expected: "finite and non-zero",
             });
         }
         if y.len() < 10 {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "step response samples",
                 value: y.len() as f64,
                 expected: "at least 10",
             });
         }
         if let Some(index) = y.iter().position(|v| !v.is_finite()) {
-            return Err(PlantError::NonFiniteCoefficient { which: "step response", index, value: y[index] });
+            return Err(TuneError::NonFiniteSample { which: "step response", index, value: y[index] });
         }
         Ok(Self { dt, step, y })
     }
@@ -59,22 +60,22 @@ impl StepResponse {
     /// between two samples, its size the change of `u`'s level (its mean before and after, or
     /// its value where it is constant); the baseline of `y` is its mean before the step. Noise
     /// on a recorded `u` is fine up to a tenth of the step around either level; beyond that
-    /// it is a sequence of steps, not a bump test ([`PlantError::InvalidParameter`],
+    /// it is a sequence of steps, not a bump test ([`TuneError::InvalidParameter`],
     /// `"step data input"`). Needs at least one sample before the step and ten after. A NaN or infinite entry of any column is
-    /// [`PlantError::NonFiniteCoefficient`] naming the column (`"step data t"`, `"step data u"`,
+    /// [`TuneError::NonFiniteSample`] naming the column (`"step data t"`, `"step data u"`,
     /// `"step data y"`) and the row.
     ///
     /// ```
-    /// use pid_plant::identify::StepResponse;
+    /// use pid_tune::identify::StepResponse;
     /// let t: Vec<f64> = (0..40).map(|n| n as f64).collect();
     /// let u: Vec<f64> = t.iter().map(|&t| if t < 5.0 { 1.0 } else { 1.5 }).collect();
     /// let y: Vec<f64> = t.iter().map(|&t| 3.0 + if t < 5.0 { 0.0 } else { 1.0 - (-(t - 5.0) / 4.0).exp() }).collect();
     /// let r = StepResponse::from_samples(&t, &u, &y)?;
     /// assert_eq!((r.dt(), r.step(), r.len()), (1.0, 0.5, 35));
-    /// # Ok::<(), pid_plant::PlantError>(())
+    /// # Ok::<(), pid_tune::TuneError>(())
     /// ```
     pub fn from_samples(t: &[f64], u: &[f64], y: &[f64]) -> Result<Self> {
-        let bad = |name, value: f64, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        let bad = |name, value: f64, expected| Err(TuneError::InvalidParameter { name, value, expected });
         if t.len() != u.len() || t.len() != y.len() {
             return bad("step data columns", t.len() as f64, "columns t, u, y of one length");
         }
@@ -84,7 +85,7 @@ impl StepResponse {
         // Before the sampling check: NaN fails every comparison, so a NaN time would pass it.
         for (which, column) in [("step data t", t), ("step data u", u), ("step data y", y)] {
             if let Some(index) = column.iter().position(|v| !v.is_finite()) {
-                return Err(PlantError::NonFiniteCoefficient { which, index, value: column[index] });
+                return Err(TuneError::NonFiniteSample { which, index, value: column[index] });
             }
         }
         let dt = t[1] - t[0];
@@ -175,16 +176,17 @@ impl Model {
     /// The model as a transfer function (its dead time continuous).
     pub fn transfer_function(&self) -> Result<TransferFunction> {
         match *self {
-            Model::Fopdt(m) => TransferFunction::new(&[m.gain], &[m.tau, 1.0])?.with_dead_time(m.theta),
+            Model::Fopdt(m) => Ok(TransferFunction::new(&[m.gain], &[m.tau, 1.0])?.with_dead_time(m.theta)?),
             Model::Sopdt(m) if m.tau2 > 0.0 => {
-                TransferFunction::new(&[m.gain], &[m.tau1 * m.tau2, m.tau1 + m.tau2, 1.0])?.with_dead_time(m.theta)
+                Ok(TransferFunction::new(&[m.gain], &[m.tau1 * m.tau2, m.tau1 + m.tau2, 1.0])?
+                    .with_dead_time(m.theta)?)
             }
             // A second time constant fitted to 0 is a first-order model.
-            Model::Sopdt(m) => TransferFunction::new(&[m.gain], &[m.tau1, 1.0])?.with_dead_time(m.theta),
+            Model::Sopdt(m) => Ok(TransferFunction::new(&[m.gain], &[m.tau1, 1.0])?.with_dead_time(m.theta)?),
             Model::Integrating(m) if m.tau > 0.0 => {
-                TransferFunction::new(&[m.gain], &[m.tau, 1.0, 0.0])?.with_dead_time(m.theta)
+                Ok(TransferFunction::new(&[m.gain], &[m.tau, 1.0, 0.0])?.with_dead_time(m.theta)?)
             }
-            Model::Integrating(m) => TransferFunction::new(&[m.gain], &[1.0, 0.0])?.with_dead_time(m.theta),
+            Model::Integrating(m) => Ok(TransferFunction::new(&[m.gain], &[1.0, 0.0])?.with_dead_time(m.theta)?),
         }
     }
 
@@ -267,12 +269,12 @@ pub(crate) fn fit_summary(y: &[f64], model: Model, sse: f64) -> Fit {
     Fit { model, rmse: (sse / n).sqrt(), r_squared: if sst > 0.0 { 1.0 - sse / sst } else { 0.0 }, samples: y.len() }
 }
 
-/// Readings at rest a bump test averages for its baseline ([`crate::ClosedLoop::bump_test`]'s
+/// Readings at rest a bump test averages for its baseline ([`crate::Experiments::bump_test`]'s
 /// `rest`), as [`crate::autotune`] runs it: one reading would offset the whole record by that
 /// reading's noise.
 ///
 /// ```
-/// assert_eq!(pid_plant::identify::REST_SAMPLES, 8);
+/// assert_eq!(pid_tune::identify::REST_SAMPLES, 8);
 /// ```
 pub const REST_SAMPLES: usize = 8;
 
@@ -321,68 +323,17 @@ pub(crate) fn fit_search(
     Ok(best)
 }
 
-impl<P: crate::plant::Plant> crate::closed_loop::ClosedLoop<P> {
-    /// An open-loop bump test of the loop's plant, through the [`crate::Plant`] trait: reset to
-    /// rest; the baseline — the mean of `rest` readings at input 0 (each followed by one
-    /// interval), or with `rest = 0` the one reading at rest; then the input held at `step`,
-    /// clamped to the actuator's limits, for `samples` samples, each recorded as its change from
-    /// the baseline.
-    ///
-    /// ```
-    /// use pid_plant::paper;
-    /// let mut lp = paper::closed_loop()?;
-    /// let test = lp.bump_test(10.0, 0, 200)?;
-    /// assert_eq!((test.step(), test.len()), (10.0, 200));
-    /// assert!((test.y()[199] / 10.0 - 0.3).abs() < 1e-3);     // the plant's gain, 0.3
-    /// assert!(lp.bump_test(0.0, 0, 200).is_err());
-    /// # Ok::<(), pid_plant::PlantError>(())
-    /// ```
-    pub fn bump_test(&mut self, step: f64, rest: usize, samples: usize) -> Result<StepResponse> {
-        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
-        if !(step.is_finite() && step != 0.0) {
-            return bad("bump", step, "finite and non-zero");
-        }
-        let u = self.actuator().apply(step);
-        if u == 0.0 {
-            return bad("bump", step, "a step the actuator can make (non-zero within its limits)");
-        }
-        for (name, n) in [("bump test rest samples", rest), ("bump test samples", samples)] {
-            if n > crate::closed_loop::MAX_HORIZON {
-                return Err(PlantError::TooLarge { what: name, value: n as f64, max: crate::closed_loop::MAX_HORIZON });
-            }
-        }
-        let dt = self.dt();
-        let plant = self.plant_mut();
-        plant.reset();
-        let baseline = if rest == 0 {
-            plant.output()
-        } else {
-            let mut sum = 0.0;
-            for _ in 0..rest {
-                sum += plant.output();
-                plant.advance(0.0);
-            }
-            sum / rest as f64
-        };
-        let mut y = Vec::with_capacity(samples);
-        for _ in 0..samples {
-            y.push(plant.output() - baseline);
-            plant.advance(u);
-        }
-        StepResponse::new(dt, u, y)
-    }
-}
-
 /// Fits `K e^{−θs}/(τs + 1)`.
 ///
 /// ```
-/// use pid_plant::{identify::{fit_fopdt, Model, StepResponse}, DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_tune::identify::{fit_fopdt, Model, StepResponse};
 /// let g = TransferFunction::fopdt(2.0, 5.0, 1.5)?;
 /// let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
 /// let fit = fit_fopdt(&StepResponse::new(0.5, 0.1, p.simulate(&[0.1; 100]))?)?;
 /// let Model::Fopdt(m) = fit.model else { unreachable!() };
 /// assert!((m.gain - 2.0).abs() < 1e-4 && (m.tau - 5.0).abs() < 1e-3 && (m.theta - 1.5).abs() < 1e-3);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn fit_fopdt(resp: &StepResponse) -> Result<Fit> {
     let t_end = resp.duration();
@@ -485,13 +436,14 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
 /// when it reduces the error by more than 10 % against FOPDT, else FOPDT.
 ///
 /// ```
-/// use pid_plant::{identify::{identify, StepResponse}, DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_tune::identify::{identify, StepResponse};
 /// // 0.2 e^{−3s}/(s(5s + 1)): an integrating plant.
 /// let g = TransferFunction::new(&[0.2], &[5.0, 1.0, 0.0])?.with_dead_time(3.0)?;
 /// let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
 /// let fits = identify(&StepResponse::new(0.5, 1.0, p.simulate(&[1.0; 200]))?)?;
 /// assert_eq!(fits[0].model.name(), "integrating");
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn identify(resp: &StepResponse) -> Result<Vec<Fit>> {
     let fopdt = fit_fopdt(resp)?;
@@ -562,13 +514,14 @@ fn extra_parameter_supported(sse_simple: f64, sse_full: f64, n: usize, p: usize)
 /// loop (Skogestad's rule for digital control), so that the rules that divide by `θ` apply.
 ///
 /// ```
-/// use pid_plant::{identify::{identify, model_for_rule, StepResponse}, tuning::Rule, DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_tune::{identify::{identify, model_for_rule, StepResponse}, tuning::Rule};
 /// let g = TransferFunction::fopdt(1.0, 10.0, 2.0)?;
 /// let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
 /// let fits = identify(&StepResponse::new(0.5, 1.0, p.simulate(&[1.0; 200]))?)?;
 /// let gains = Rule::Amigo.gains(&model_for_rule(&fits, Rule::Amigo, 0.5)?)?;
 /// assert!((gains.kp() - Rule::Amigo.gains(&g)?.kp()).abs() < 1e-3);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Result<TransferFunction> {
     let find = |name: &str| fits.iter().find(|f| f.model.name() == name);
@@ -581,9 +534,9 @@ pub fn model_for_rule(fits: &[Fit], rule: crate::tuning::Rule, dt: f64) -> Resul
         },
         _ => fopdt.or(sopdt).map(|f| f.model),
     }
-    .ok_or(PlantError::InvalidParameter { name: "fits", value: 0.0, expected: "at least one identified model" })?;
+    .ok_or(TuneError::InvalidParameter { name: "fits", value: 0.0, expected: "at least one identified model" })?;
     let tf = model.transfer_function()?;
-    if tf.dead_time() < dt / 2.0 { tf.with_dead_time(dt / 2.0) } else { Ok(tf) }
+    if tf.dead_time() < dt / 2.0 { Ok(tf.with_dead_time(dt / 2.0)?) } else { Ok(tf) }
 }
 
 #[cfg(test)]

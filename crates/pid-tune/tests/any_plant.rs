@@ -2,9 +2,10 @@
 //! bump test, and autotune.
 
 use approx::assert_relative_eq;
-use pid_plant::identify::{Model, StepResponse, fit_sopdt, identify};
-use pid_plant::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt};
 use pid_plant::*;
+use pid_tune::identify::{Model, StepResponse, fit_sopdt, identify};
+use pid_tune::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt};
+use pid_tune::*;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
@@ -82,7 +83,7 @@ fn every_rule_gives_gains_on_every_batch_plant_its_model_covers() {
             match (rule.gains(&p.plant), rule, integrating) {
                 (Ok(_), _, _) => {}
                 // The first-order rules' model is self-regulating; they say so.
-                (Err(PlantError::NotReducible { reason }), Rule::Imc { .. } | Rule::Amigo | Rule::CohenCoon, true) => {
+                (Err(TuneError::NotReducible { reason }), Rule::Imc { .. } | Rule::Amigo | Rule::CohenCoon, true) => {
                     assert!(reason.contains("integrating"), "{}: {reason}", p.name)
                 }
                 (Err(e), _, _) => panic!("{} on {}: {e}", rule.name(), p.name),
@@ -161,7 +162,7 @@ fn the_fopdt_fit_is_never_worse_than_the_truth_on_noisy_lag_dominant_plants() {
             (0..n).map(|k| Model::Fopdt(Fopdt { gain: 1.0, tau, theta: 1.0 }).step_response(k as f64 * dt)).collect();
         for seed in 0..12 {
             let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.01, seed).unwrap(), 1.0, n);
-            let fit = pid_plant::identify::fit_fopdt(&StepResponse::new(dt, 1.0, y.clone()).unwrap()).unwrap();
+            let fit = pid_tune::identify::fit_fopdt(&StepResponse::new(dt, 1.0, y.clone()).unwrap()).unwrap();
             let Model::Fopdt(m) = fit.model else { panic!("{fit:?}") };
             let sse_fit = fit.rmse.powi(2) * n as f64;
             let sse_truth: f64 = y.iter().zip(&truth).map(|(y, t)| (y - t).powi(2)).sum();
@@ -181,7 +182,7 @@ fn the_fopdt_fit_is_never_worse_than_the_truth_on_noisy_lag_dominant_plants() {
 /// second lag it keeps the SOPDT, and with it the derivative.
 #[test]
 fn simc_takes_the_second_lag_only_when_the_record_supports_it() {
-    use pid_plant::identify::model_for_rule;
+    use pid_tune::identify::model_for_rule;
     let simc = Rule::Simc { tau_c: None };
     let cases = [
         // (plant, Δt, samples, whether the second lag is real)
@@ -233,7 +234,7 @@ fn the_integrating_fit_keeps_a_real_lag_on_noisy_records() {
     for seed in 0..60 {
         let y = bump(&mut MeasurementNoise::new(clean.clone(), 0.08, seed).unwrap(), 1.0, 800);
         let fits = identify(&StepResponse::new(0.05, 1.0, y).unwrap()).unwrap();
-        let gains = simc.gains(&pid_plant::identify::model_for_rule(&fits, simc, 0.05).unwrap()).unwrap();
+        let gains = simc.gains(&pid_tune::identify::model_for_rule(&fits, simc, 0.05).unwrap()).unwrap();
         assert!((gains.kp() / truth.kp() - 1.0).abs() < 0.1, "seed {seed}: {gains:?} against {truth:?}, {fits:?}");
     }
 }
@@ -260,7 +261,7 @@ fn a_bump_test_with_noise_on_u_is_read_by_its_levels() {
     two[50..].iter_mut().for_each(|u| *u += 5.0 / 3.0);
     assert!(matches!(
         StepResponse::from_samples(&t, &two, &y),
-        Err(PlantError::InvalidParameter { name: "step data input", .. })
+        Err(TuneError::InvalidParameter { name: "step data input", .. })
     ));
 }
 
@@ -270,21 +271,21 @@ fn bump_data_read_from_columns_is_checked() {
     let u = vec![1.0; 30];
     assert!(matches!(
         StepResponse::from_samples(&t, &u, &u),
-        Err(PlantError::InvalidParameter { name: "step data input", .. })
+        Err(TuneError::InvalidParameter { name: "step data input", .. })
     ));
     let mut t2 = t.clone();
     t2[5] = 4.5;
     let u2: Vec<f64> = (0..30).map(|n| if n < 3 { 0.0 } else { 1.0 }).collect();
     assert!(matches!(
         StepResponse::from_samples(&t2, &u2, &u2),
-        Err(PlantError::InvalidParameter { name: "step data time step", .. })
+        Err(TuneError::InvalidParameter { name: "step data time step", .. })
     ));
-    assert!(matches!(StepResponse::from_samples(&t, &u2[..29], &u2), Err(PlantError::InvalidParameter { .. })));
+    assert!(matches!(StepResponse::from_samples(&t, &u2[..29], &u2), Err(TuneError::InvalidParameter { .. })));
     assert!(matches!(
         StepResponse::new(1.0, 0.0, vec![0.0; 20]),
-        Err(PlantError::InvalidParameter { name: "step size", .. })
+        Err(TuneError::InvalidParameter { name: "step size", .. })
     ));
-    assert!(matches!(StepResponse::new(1.0, 1.0, vec![0.0; 5]), Err(PlantError::InvalidParameter { .. })));
+    assert!(matches!(StepResponse::new(1.0, 1.0, vec![0.0; 5]), Err(TuneError::InvalidParameter { .. })));
 }
 
 #[test]
@@ -311,11 +312,11 @@ fn autotune_gets_within_two_percent_in_ten_runs_and_reports_every_run() {
     // Bad options are errors.
     assert!(matches!(
         autotune(&mut lp, &b, &AutotuneOptions::new(0.0, 5)),
-        Err(PlantError::InvalidParameter { name: "bump", .. })
+        Err(TuneError::InvalidParameter { name: "bump", .. })
     ));
     assert!(matches!(
         autotune(&mut lp, &b, &AutotuneOptions::new(1.0, 0)),
-        Err(PlantError::InvalidParameter { name: "budget", .. })
+        Err(TuneError::InvalidParameter { name: "budget", .. })
     ));
 }
 
@@ -354,5 +355,25 @@ fn measurement_noise_adds_white_noise_of_its_sigma_and_nothing_else() {
             MeasurementNoise::new(b.inner().clone(), bad, 0),
             Err(PlantError::InvalidParameter { name: "sigma", .. })
         ));
+    }
+}
+
+#[test]
+fn classical_rules_on_the_paper_plant() {
+    let g = paper::plant().unwrap();
+    let f = pid_tune::tuning::Fopdt::half_rule(&g).unwrap();
+    assert_relative_eq!(f.tau, 7.5, max_relative = 1e-6);
+    assert_relative_eq!(f.theta, 12.5, max_relative = 1e-6);
+    let zn = pid_tune::tuning::Rule::ZieglerNichols.gains(&g).unwrap();
+    assert_relative_eq!(zn.kp(), 1.2 * 7.5 / (0.3 * 12.5), max_relative = 1e-6);
+    assert_relative_eq!(zn.ti(), 25.0, max_relative = 1e-6);
+    let imc = pid_tune::tuning::Rule::Imc { lambda: Some(5.0) }.gains(&g).unwrap();
+    assert_relative_eq!(imc.kp(), (15.0 + 12.5) / (0.3 * (10.0 + 12.5)), max_relative = 1e-6);
+    assert_relative_eq!(imc.td(), 7.5 * 12.5 / 27.5, max_relative = 1e-6);
+    let mut lp = paper::closed_loop().unwrap();
+    let mut t = Trajectory::default();
+    for rule in pid_tune::tuning::Rule::ALL {
+        let ise = lp.simulate(rule.gains(&g).unwrap(), &mut t).unwrap();
+        assert!(ise.is_finite() && ise > 0.0, "{}: {ise}", rule.name());
     }
 }

@@ -23,8 +23,8 @@
 //! of the exact `Ku` and 1.3 % of `Tu`.
 //!
 //! ```
-//! use pid_plant::{relay::{relay_test, RelayOptions, UltimatePoint, UltimateRule}, DelayRounding,
-//!                 DiscretePlant, Discretisation, Saturation, TransferFunction};
+//! use pid_plant::{DelayRounding, DiscretePlant, Discretisation, Saturation, TransferFunction};
+//! use pid_tune::relay::{relay_test, RelayOptions, UltimatePoint, UltimateRule};
 //! let g = TransferFunction::fopdt(1.0, 5.0, 1.0)?;
 //! let mut plant = DiscretePlant::new(&g, 0.05, Discretisation::Zoh, DelayRounding::Exact)?;
 //! let test = relay_test(&mut plant, Saturation::new(-1.0, 1.0)?, &RelayOptions::new(0.5, 0.0))?;
@@ -33,33 +33,35 @@
 //! assert!((test.refined.ku() / exact.ku() - 1.0).abs() < 0.02);
 //! let gains = UltimateRule::ZieglerNichols.gains(&test.refined)?;
 //! assert!((gains.kp() - 0.6 * test.refined.ku()).abs() < 1e-12);
-//! # Ok::<(), pid_plant::PlantError>(())
+//! # Ok::<(), pid_tune::TuneError>(())
 //! ```
 
 use core::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
-use crate::closed_loop::{ClosedLoop, DIVERGENCE_BOUND};
-use crate::error::{PlantError, Result};
-use crate::gains::Gains;
+use crate::error::{Result, TuneError};
 use crate::identify::{Fit, Model, SEARCH, fit_search, fit_summary, rank_fits, shape_integrating, shape_lag};
 use crate::optimum::nelder_mead;
-use crate::plant::Plant;
-use crate::saturation::Saturation;
-use crate::tf::{TransferFunction, modulus};
 use crate::tuning::{Fopdt, Ipdt, Sopdt};
+use pid_plant::Gains;
+use pid_plant::Plant;
+use pid_plant::PlantError;
+use pid_plant::Saturation;
+use pid_plant::{ClosedLoop, DIVERGENCE_BOUND};
+use pid_plant::{TransferFunction, modulus};
 
 /// A plant's ultimate point: the ultimate gain `Ku`, the ultimate period `Tu` (s) and the gain
 /// ratio `κ = 1/(K·Ku)` (`K` the static gain; `0` for an integrating plant), validated.
 ///
 /// ```
-/// use pid_plant::{relay::UltimatePoint, TransferFunction};
+/// use pid_plant::TransferFunction;
+/// use pid_tune::relay::UltimatePoint;
 /// // 1/(s + 1)³: the phase is −π at ω = √3, where |G| = 1/8.
 /// let p = UltimatePoint::of(&TransferFunction::new(&[1.0], &[1.0, 3.0, 3.0, 1.0])?)?;
 /// assert!((p.ku() - 8.0).abs() < 1e-12 && (p.tu() - 2.0 * std::f64::consts::PI / 3f64.sqrt()).abs() < 1e-12);
 /// assert!((p.kappa() - 1.0 / 8.0).abs() < 1e-12);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "UltimateRepr", into = "UltimateRepr")]
@@ -78,7 +80,7 @@ struct UltimateRepr {
 }
 
 impl TryFrom<UltimateRepr> for UltimatePoint {
-    type Error = PlantError;
+    type Error = TuneError;
     fn try_from(r: UltimateRepr) -> Result<Self> {
         Self::new(r.ku, r.tu, r.kappa)
     }
@@ -97,7 +99,7 @@ impl UltimatePoint {
             if v.is_finite() && (v > 0.0 || (!positive && v == 0.0)) {
                 Ok(())
             } else {
-                Err(PlantError::InvalidParameter { name, value: v, expected: if positive { "> 0" } else { ">= 0" } })
+                Err(TuneError::InvalidParameter { name, value: v, expected: if positive { "> 0" } else { ">= 0" } })
             }
         };
         check("ultimate gain ku", ku, true)?;
@@ -113,7 +115,7 @@ impl UltimatePoint {
     /// integrator with a positive gain) and enough phase lag: a dead time, or three more poles
     /// than zeros, or a right-half-plane zero with two more poles.
     pub fn of(tf: &TransferFunction) -> Result<Self> {
-        let not = |reason| Err(PlantError::NoPhaseCrossover { reason });
+        let not = |reason| Err(TuneError::NoPhaseCrossover { reason });
         let (num, den) = (tf.numerator(), tf.denominator());
         let at_origin = den.iter().rev().take_while(|&&c| c == 0.0).count();
         if at_origin > 1 {
@@ -233,11 +235,11 @@ impl UltimatePoint {
 /// | AMIGO | `(0.3 − 0.1κ⁴) Ku` | `0.6 Tu/(1 + 2κ)` | `0.15 (1 − κ) Tu/(1 − 0.95κ)` | Åström & Hägglund, *Advanced PID Control* (2006) |
 ///
 /// ```
-/// use pid_plant::relay::{UltimatePoint, UltimateRule};
+/// use pid_tune::relay::{UltimatePoint, UltimateRule};
 /// let p = UltimatePoint::new(4.0, 10.0, 0.0)?;
 /// let g = UltimateRule::TyreusLuyben.gains(&p)?;
 /// assert!((g.kp() - 4.0 / 2.2).abs() < 1e-12 && (g.ti() - 22.0).abs() < 1e-12 && (g.td() - 10.0 / 6.3).abs() < 1e-12);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum UltimateRule {
@@ -266,16 +268,16 @@ impl UltimateRule {
     pub fn gains(&self, point: &UltimatePoint) -> Result<Gains> {
         let (ku, tu, k) = (point.ku, point.tu, point.kappa);
         match self {
-            UltimateRule::ZieglerNichols => Gains::new(0.6 * ku, tu / 2.0, tu / 8.0),
-            UltimateRule::TyreusLuyben => Gains::new(ku / 2.2, 2.2 * tu, tu / 6.3),
-            UltimateRule::Amigo if k >= 1.0 => Err(PlantError::NoPhaseCrossover {
+            UltimateRule::ZieglerNichols => Ok(Gains::new(0.6 * ku, tu / 2.0, tu / 8.0)?),
+            UltimateRule::TyreusLuyben => Ok(Gains::new(ku / 2.2, 2.2 * tu, tu / 6.3)?),
+            UltimateRule::Amigo if k >= 1.0 => Err(TuneError::NoPhaseCrossover {
                 reason: "AMIGO's frequency-response rule needs kappa = 1/(K Ku) < 1 (a resonant plant has kappa >= 1)",
             }),
-            UltimateRule::Amigo => Gains::new(
+            UltimateRule::Amigo => Ok(Gains::new(
                 (0.3 - 0.1 * k.powi(4)) * ku,
                 0.6 * tu / (1.0 + 2.0 * k),
                 0.15 * (1.0 - k) * tu / (1.0 - 0.95 * k),
-            ),
+            )?),
         }
     }
 }
@@ -288,7 +290,7 @@ impl UltimateRule {
 /// be 0: write a real process's adapter in deviations from its operating point.
 ///
 /// ```
-/// let o = pid_plant::relay::RelayOptions::new(0.5, 1.0);
+/// let o = pid_tune::relay::RelayOptions::new(0.5, 1.0);
 /// assert_eq!((o.amplitude, o.setpoint, o.bias, o.hysteresis, o.cycles), (0.5, 1.0, 0.0, 0.0, 4));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -318,12 +320,12 @@ impl RelayOptions {
 
     /// The default test for a loop: the relay switches around the loop's (final) setpoint between
     /// the actuator range's quarter points (centre `(u_min + u_max)/2`, `d = (u_max − u_min)/4`),
-    /// with no hysteresis, 4 cycles and at most 20 horizons (at most [`crate::MAX_HORIZON`]).
+    /// with no hysteresis, 4 cycles and at most 20 horizons (at most [`pid_plant::MAX_HORIZON`]).
     ///
     /// ```
-    /// let o = pid_plant::relay::RelayOptions::for_loop(&pid_plant::paper::closed_loop()?);
+    /// let o = pid_tune::relay::RelayOptions::for_loop(&pid_plant::paper::closed_loop()?);
     /// assert_eq!((o.bias, o.amplitude, o.setpoint, o.max_samples), (40.0, 30.0, 7.5, 4000));
-    /// # Ok::<(), pid_plant::PlantError>(())
+    /// # Ok::<(), pid_tune::TuneError>(())
     /// ```
     pub fn for_loop<P: Plant>(lp: &ClosedLoop<P>) -> Self {
         let a = lp.actuator();
@@ -331,13 +333,13 @@ impl RelayOptions {
             amplitude: (a.max() - a.min()) / 4.0,
             bias: (a.max() + a.min()) / 2.0,
             setpoint: lp.setpoint().final_value(),
-            max_samples: lp.horizon().saturating_mul(20).min(crate::closed_loop::MAX_HORIZON),
+            max_samples: lp.horizon().saturating_mul(20).min(pid_plant::MAX_HORIZON),
             ..Self::new(1.0, 0.0)
         }
     }
 
     fn validate(&self) -> Result<()> {
-        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        let bad = |name, value, expected| Err(TuneError::InvalidParameter { name, value, expected });
         if !(self.amplitude.is_finite() && self.amplitude > 0.0) {
             return bad("relay amplitude", self.amplitude, "finite and > 0");
         }
@@ -353,11 +355,11 @@ impl RelayOptions {
         if self.cycles < 2 {
             return bad("relay cycles", self.cycles as f64, ">= 2 steady cycles");
         }
-        if self.max_samples > crate::closed_loop::MAX_HORIZON {
-            return Err(PlantError::TooLarge {
+        if self.max_samples > pid_plant::MAX_HORIZON {
+            return Err(TuneError::TooLarge {
                 what: "relay max_samples",
                 value: self.max_samples as f64,
-                max: crate::closed_loop::MAX_HORIZON,
+                max: pid_plant::MAX_HORIZON,
             });
         }
         Ok(())
@@ -405,7 +407,7 @@ pub struct RelayTest {
 /// plus the hysteresis) and drives the plant until the mean period (between upward switches) and
 /// output amplitude of the last `options.cycles` cycles agree within 2 % and 5 % with those of
 /// the `options.cycles` before, after at least one cycle of transient. Errors:
-/// [`PlantError::NoLimitCycle`] when no steady oscillation forms within `options.max_samples`
+/// [`TuneError::NoLimitCycle`] when no steady oscillation forms within `options.max_samples`
 /// (the output never crosses back: the levels do not straddle the input that holds the setpoint,
 /// or the hysteresis is wider than the oscillation; or a plant with too little phase lag chatters
 /// at the sampling rate), [`PlantError::Diverged`] when the output leaves every bound.
@@ -416,15 +418,16 @@ pub struct RelayTest {
 /// fitted models (stable or integrating) then misread it.
 ///
 /// ```
-/// use pid_plant::{relay::{relay_test, RelayOptions}, PlantError, Saturation, paper};
+/// use pid_plant::{Saturation, paper};
+/// use pid_tune::{relay::{relay_test, RelayOptions}, TuneError};
 /// let mut lp = paper::closed_loop()?;
 /// let t = relay_test(lp.plant_mut(), Saturation::new(-20.0, 100.0)?, &RelayOptions::new(10.0, 0.0))?;
 /// assert_eq!(t.levels, (-10.0, 10.0));
 /// assert!((t.refined.tu() - 37.0).abs() < 1.0, "{}", t.refined.tu());
 /// // Levels 0 ± 1 cannot hold the output at 7.5 (that needs u = 25):
 /// let e = relay_test(lp.plant_mut(), Saturation::new(-20.0, 100.0)?, &RelayOptions::new(1.0, 7.5));
-/// assert!(matches!(e, Err(PlantError::NoLimitCycle { .. })));
-/// # Ok::<(), pid_plant::PlantError>(())
+/// assert!(matches!(e, Err(TuneError::NoLimitCycle { .. })));
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn relay_test<P: Plant>(plant: &mut P, actuator: Saturation, options: &RelayOptions) -> Result<RelayTest> {
     options.validate()?;
@@ -432,7 +435,7 @@ pub fn relay_test<P: Plant>(plant: &mut P, actuator: Saturation, options: &Relay
     let (u_high, u_low) =
         (actuator.apply(options.bias + options.amplitude), actuator.apply(options.bias - options.amplitude));
     if u_high <= u_low {
-        return Err(PlantError::InvalidParameter {
+        return Err(TuneError::InvalidParameter {
             name: "relay bias",
             value: options.bias,
             expected: "levels bias +- amplitude that stay apart inside the actuator's limits",
@@ -449,7 +452,7 @@ pub fn relay_test<P: Plant>(plant: &mut P, actuator: Saturation, options: &Relay
     for n in 0..=options.max_samples {
         let yn = plant.output();
         if !yn.is_finite() || yn.abs() > DIVERGENCE_BOUND {
-            return Err(PlantError::Diverged { sample: n, value: yn });
+            return Err(PlantError::Diverged { sample: n, value: yn }.into());
         }
         y.push(yn);
         let e = r - yn;
@@ -472,7 +475,7 @@ pub fn relay_test<P: Plant>(plant: &mut P, actuator: Saturation, options: &Relay
         u.push(un);
         plant.advance(un);
     }
-    let fail = |reason| PlantError::NoLimitCycle { samples: u.len(), switches: switches.len(), reason };
+    let fail = |reason| TuneError::NoLimitCycle { samples: u.len(), switches: switches.len(), reason };
     let Some((period, output_amplitude)) = steady else {
         return Err(fail(if ups.len() < 2 {
             "the output did not cross the setpoint +- hysteresis both ways in time: the levels bias +- amplitude must \
@@ -528,24 +531,6 @@ pub fn relay_test<P: Plant>(plant: &mut P, actuator: Saturation, options: &Relay
         refined_fit,
         refined,
     })
-}
-
-impl<P: Plant> ClosedLoop<P> {
-    /// [`relay_test`] on this loop's plant behind its actuator.
-    ///
-    /// ```
-    /// use pid_plant::{paper, relay::{RelayOptions, UltimatePoint}};
-    /// let mut lp = paper::closed_loop()?;
-    /// let options = RelayOptions::for_loop(&lp); // between u = 10 and 70, around y = 7.5
-    /// let test = lp.relay_test(&options)?;
-    /// let exact = UltimatePoint::of(&paper::plant()?)?; // Ku = 5.80, Tu = 37.0 s
-    /// assert!((test.refined.ku() / exact.ku() - 1.0).abs() < 0.01);
-    /// # Ok::<(), pid_plant::PlantError>(())
-    /// ```
-    pub fn relay_test(&mut self, options: &RelayOptions) -> Result<RelayTest> {
-        let actuator = self.actuator();
-        relay_test(self.plant_mut(), actuator, options)
-    }
 }
 
 /// The mean period (samples) and amplitude of the last `cycles` cycles between upward switches
@@ -638,12 +623,12 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
             }
         }
         let (f0, x) =
-            out.ok_or(PlantError::InvalidParameter { name: "fit starts", value: 0.0, expected: "at least one" })?;
+            out.ok_or(TuneError::InvalidParameter { name: "fit starts", value: 0.0, expected: "at least one" })?;
         // The best start's answer searched again from fresh simplices (a search can collapse onto
         // a face of the box; see `fit_search`).
         let negligible = 1e-12 * rec.y.iter().map(|y| y * y).sum::<f64>();
         let r = fit_search(&mut *f, (&x, step), (lo, hi), |_| step.to_vec(), negligible)?;
-        Ok::<_, PlantError>(if r.f < f0 { (r.f, r.x) } else { (f0, x) })
+        Ok::<_, TuneError>(if r.f < f0 { (r.f, r.x) } else { (f0, x) })
     };
     // FOPDT K e^{−θs}/(τs + 1), x = [θ, ln τ]: from the point (Ku, ωu) for a range of κ.
     let starts: Vec<Vec<f64>> = [0.05, 0.2, 0.5, 0.8]
@@ -702,7 +687,7 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
+    use pid_plant::{DelayRounding, DiscretePlant, Discretisation};
 
     #[test]
     fn the_ultimate_point_of_a_fopdt_plant_is_its_closed_form() {
@@ -754,14 +739,14 @@ mod tests {
             TransferFunction::new(&[1.0], &[1.0, 0.0, 0.0]).unwrap(),
             TransferFunction::new(&[1.0], &[1.0, -1.0, 1.0]).unwrap().with_dead_time(1.0).unwrap(),
         ] {
-            assert!(matches!(UltimatePoint::of(&g), Err(PlantError::NoPhaseCrossover { .. })), "{g:?}");
+            assert!(matches!(UltimatePoint::of(&g), Err(TuneError::NoPhaseCrossover { .. })), "{g:?}");
         }
     }
 
     #[test]
     fn the_amigo_rule_refuses_a_resonant_gain_ratio() {
         let p = UltimatePoint::new(1.0, 1.0, 1.2).unwrap();
-        assert!(matches!(UltimateRule::Amigo.gains(&p), Err(PlantError::NoPhaseCrossover { .. })));
+        assert!(matches!(UltimateRule::Amigo.gains(&p), Err(TuneError::NoPhaseCrossover { .. })));
         assert!(UltimateRule::ZieglerNichols.gains(&p).is_ok());
     }
 
@@ -780,12 +765,12 @@ mod tests {
             (RelayOptions { bias: 5.0, ..base }, "relay bias"),
         ] {
             match relay_test(&mut plant, sat, &o) {
-                Err(PlantError::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
+                Err(TuneError::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
                 other => panic!("{o:?}: {other:?}"),
             }
         }
         let long = RelayOptions { max_samples: usize::MAX, ..base };
-        assert!(matches!(relay_test(&mut plant, sat, &long), Err(PlantError::TooLarge { .. })));
+        assert!(matches!(relay_test(&mut plant, sat, &long), Err(TuneError::TooLarge { .. })));
     }
 
     #[test]
@@ -794,7 +779,7 @@ mod tests {
         let g = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap();
         let mut plant = DiscretePlant::new(&g, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
         let e = relay_test(&mut plant, Saturation::new(-1.0, 1.0).unwrap(), &RelayOptions::new(0.5, 0.0));
-        assert!(matches!(e, Err(PlantError::NoLimitCycle { .. })), "{e:?}");
+        assert!(matches!(e, Err(TuneError::NoLimitCycle { .. })), "{e:?}");
     }
 
     #[test]

@@ -13,15 +13,15 @@
 //! - the PID of the crate's defaults (integral in seconds, derivative on the error, clamp-only
 //!   anti-windup).
 
-use crate::closed_loop::{ClosedLoop, MAX_HORIZON, Profile};
-use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
-use crate::error::{PlantError, Result};
-use crate::gain_box::GainBox;
+use crate::error::{Result, TuneError};
 use crate::optimum::{Grid, NelderMeadOptions, Optimum, OptimumSearch, find_optimum};
-use crate::pid::PidOptions;
-use crate::saturation::Saturation;
-use crate::tf::TransferFunction;
 use crate::tuning::Reduction;
+use pid_plant::GainBox;
+use pid_plant::PidOptions;
+use pid_plant::Saturation;
+use pid_plant::TransferFunction;
+use pid_plant::{ClosedLoop, MAX_HORIZON, Profile};
+use pid_plant::{DelayRounding, DiscretePlant, Discretisation};
 
 /// One plant of the batch.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,10 +55,10 @@ fn lags(taus: &[f64]) -> Vec<f64> {
 /// `0.2 e^{−3s}/(s(5s + 1))`.
 ///
 /// ```
-/// let batch = pid_plant::benchmark::batch()?;
+/// let batch = pid_tune::benchmark::batch()?;
 /// assert_eq!(batch.len(), 23);
 /// assert!(batch.iter().any(|p| p.name == "p3_n8"));
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn batch() -> Result<Vec<BenchmarkPlant>> {
     let mut out = Vec::new();
@@ -116,12 +116,13 @@ pub fn residence_time(tf: &TransferFunction) -> f64 {
 /// The loop rule's sampling of `tf` (see the module docs): `Δt = T/40`, shortened so that the
 /// dead time is a whole number of samples, and `20 T/Δt` samples (twenty residence times).
 ///
-/// Errors ([`PlantError::InvalidParameter`]) when `T` is not finite and above 0 (a plant whose
-/// zeros lead more than its lags and delay lag), and ([`PlantError::TooLarge`]) when the run
+/// Errors ([`TuneError::InvalidParameter`]) when `T` is not finite and above 0 (a plant whose
+/// zeros lead more than its lags and delay lag), and ([`TuneError::TooLarge`]) when the run
 /// would be longer than [`MAX_HORIZON`] samples (a dead time far below `T/40`).
 ///
 /// ```
-/// use pid_plant::{TransferFunction, benchmark::sampling};
+/// use pid_plant::TransferFunction;
+/// use pid_tune::benchmark::sampling;
 /// // The paper's plant: T = 10 + 10 s, so Δt = 0.5 s and 800 samples (400 s).
 /// let paper = TransferFunction::new(&[0.3], &[25.0, 10.0, 1.0])?.with_dead_time(10.0)?;
 /// assert_eq!(sampling(&paper)?, (0.5, 800));
@@ -129,7 +130,7 @@ pub fn residence_time(tf: &TransferFunction) -> f64 {
 /// let tf = TransferFunction::new(&[1.0], &[2.0, 1.0])?.with_dead_time(0.3)?;
 /// let (dt, horizon) = sampling(&tf)?;
 /// assert_eq!(((0.3 / dt).round(), horizon), (6.0, 920));
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
     sampling_for(residence_time(tf), tf.dead_time())
@@ -143,17 +144,18 @@ pub fn sampling(tf: &TransferFunction) -> Result<(f64, usize)> {
 /// or `≤ 0` where neither gives one (`1/s`): [`sampling_for`] then refuses it.
 ///
 /// ```
-/// use pid_plant::{TransferFunction, benchmark::{residence_time, time_scale}};
+/// use pid_plant::TransferFunction;
+/// use pid_tune::benchmark::{residence_time, time_scale};
 /// let lightly_damped = TransferFunction::new(&[1.0], &[1.0, 0.01, 1.0])?;
 /// assert_eq!((residence_time(&lightly_damped), time_scale(&lightly_damped)), (0.01, 2.0));
 /// let lags = TransferFunction::new(&[0.3], &[25.0, 10.0, 1.0])?.with_dead_time(10.0)?;
 /// assert_eq!(time_scale(&lags), residence_time(&lags));
 /// assert_eq!(time_scale(&TransferFunction::new(&[1.0], &[1.0, -1.0])?), 1.0); // unstable
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn time_scale(tf: &TransferFunction) -> f64 {
     let poles = tf.poles();
-    let modulus = |&(re, im): &(f64, f64)| crate::tf::modulus(re, im);
+    let modulus = |&(re, im): &(f64, f64)| pid_plant::modulus(re, im);
     let t = residence_time(tf);
     let complex_slower = poles.iter().any(|p| p.1 != 0.0 && modulus(p) > 0.0 && 1.0 / modulus(p) > t);
     if t.is_finite() && t > 0.0 && !complex_slower {
@@ -172,15 +174,15 @@ pub fn time_scale(tf: &TransferFunction) -> f64 {
 /// `20 t/Δt` samples. The same errors, with `t` for `T`.
 ///
 /// ```
-/// use pid_plant::benchmark::sampling_for;
+/// use pid_tune::benchmark::sampling_for;
 /// // A lightly damped pair, 1/(s² + 0.01 s + 1): T = 0.01 s says nothing of its 6.3 s period;
 /// // a scale of 2 s (twice 1/|p|) samples it at 0.05 s for 40 s.
 /// assert_eq!(sampling_for(2.0, 0.0)?, (0.05, 800));
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn sampling_for(t: f64, dead_time: f64) -> Result<(f64, usize)> {
     if !(t.is_finite() && t > 0.0) {
-        return Err(PlantError::InvalidParameter {
+        return Err(TuneError::InvalidParameter {
             name: "average residence time",
             value: t,
             expected: "finite and > 0 (lags and delay outweighing the zeros' leads)",
@@ -193,7 +195,7 @@ pub fn sampling_for(t: f64, dead_time: f64) -> Result<(f64, usize)> {
     }
     let horizon = (20.0 * t / dt).round();
     if horizon > MAX_HORIZON as f64 {
-        return Err(PlantError::TooLarge { what: "horizon (samples)", value: horizon, max: MAX_HORIZON });
+        return Err(TuneError::TooLarge { what: "horizon (samples)", value: horizon, max: MAX_HORIZON });
     }
     Ok((dt, horizon as usize))
 }
@@ -202,11 +204,11 @@ impl BenchmarkPlant {
     /// The plant's loop and gain box by the module's rule.
     ///
     /// ```
-    /// let p = &pid_plant::benchmark::batch()?[2]; // e^{−s}/(1 + s): T = 2
+    /// let p = &pid_tune::benchmark::batch()?[2]; // e^{−s}/(1 + s): T = 2
     /// let (lp, b) = p.setup()?;
     /// assert_eq!((lp.dt(), lp.horizon(), lp.plant().delay_samples()), (0.05, 800, 20));
     /// assert_eq!(b.high()[1], 4.0);
-    /// # Ok::<(), pid_plant::PlantError>(())
+    /// # Ok::<(), pid_tune::TuneError>(())
     /// ```
     pub fn setup(&self) -> Result<(ClosedLoop, GainBox)> {
         let t = residence_time(&self.plant);
@@ -224,7 +226,7 @@ impl BenchmarkPlant {
             (1.0 / r.gain, 4.0 * t / (r.gain * theta_e))
         };
         if !(u1.is_finite() && kp_max.is_finite() && horizon > 0) {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "benchmark plant",
                 value: t,
                 expected: "a finite time scale",

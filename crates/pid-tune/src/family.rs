@@ -13,31 +13,31 @@
 //!   headroom `h`.
 //!
 //! ```
-//! use pid_plant::family::{Family, LoopRule};
+//! use pid_tune::family::{Family, LoopRule};
 //! use rand::SeedableRng;
 //! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
 //! let member = Family::sopdt().sample(&mut rng)?;
 //! let test = member.bump_test()?;                       // the member's open-loop step response
 //! let lp = LoopRule::default().closed_loop(&member, &test)?;
 //! assert_eq!(lp.horizon(), 300);
-//! # Ok::<(), pid_plant::PlantError>(())
+//! # Ok::<(), pid_tune::TuneError>(())
 //! ```
 
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use crate::closed_loop::{ClosedLoop, Profile};
-use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
-use crate::error::{PlantError, Result};
+use crate::error::{Result, TuneError};
 use crate::identify::StepResponse;
-use crate::pid::PidOptions;
-use crate::saturation::Saturation;
-use crate::tf::TransferFunction;
+use pid_plant::PidOptions;
+use pid_plant::Saturation;
+use pid_plant::TransferFunction;
+use pid_plant::{ClosedLoop, Profile};
+use pid_plant::{DelayRounding, DiscretePlant, Discretisation};
 
 /// The ranges a [`Family`] draws from: `[low, high]`, each validated.
 ///
 /// ```
-/// let f = pid_plant::family::Family::sopdt();
+/// let f = pid_tune::family::Family::sopdt();
 /// assert_eq!((f.gain, f.tau1, f.tau_ratio, f.delay_ratio, f.headroom),
 ///            ([0.1, 10.0], [1.0, 100.0], [0.0, 1.0], [0.05, 2.0], [2.0, 20.0]));
 /// ```
@@ -59,10 +59,10 @@ pub struct Family {
 /// One plant of a [`Family`] and its loop's headroom (validated, also when deserialised).
 ///
 /// ```
-/// let m = pid_plant::family::Member::new(2.0, 10.0, 3.0, 1.5, 5.0)?;
+/// let m = pid_tune::family::Member::new(2.0, 10.0, 3.0, 1.5, 5.0)?;
 /// assert_eq!(m.transfer_function()?.dead_time(), 1.5);
-/// assert!(pid_plant::family::Member::new(2.0, 10.0, 30.0, 1.5, 5.0).is_err()); // τ₂ > τ₁
-/// # Ok::<(), pid_plant::PlantError>(())
+/// assert!(pid_tune::family::Member::new(2.0, 10.0, 30.0, 1.5, 5.0).is_err()); // τ₂ > τ₁
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "MemberRepr", into = "MemberRepr")]
@@ -90,7 +90,7 @@ struct MemberRepr {
 }
 
 impl TryFrom<MemberRepr> for Member {
-    type Error = PlantError;
+    type Error = TuneError;
     fn try_from(r: MemberRepr) -> Result<Self> {
         Member::new(r.gain, r.tau1, r.tau2, r.theta, r.headroom)
     }
@@ -121,7 +121,7 @@ impl Family {
             if lo.is_finite() && hi.is_finite() && low_ok && lo <= hi && hi <= max {
                 Ok(())
             } else {
-                Err(PlantError::InvalidParameter {
+                Err(TuneError::InvalidParameter {
                     name,
                     value: if lo.is_finite() && low_ok && lo <= hi { hi } else { lo },
                     expected: "a finite range low <= high within the field's domain (see Family)",
@@ -152,7 +152,7 @@ impl Family {
 impl Member {
     /// A member: `K > 0`, `τ₁ > 0`, `0 ≤ τ₂ ≤ τ₁`, `θ ≥ 0`, headroom `> 1`, all finite.
     pub fn new(gain: f64, tau1: f64, tau2: f64, theta: f64, headroom: f64) -> Result<Self> {
-        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        let bad = |name, value, expected| Err(TuneError::InvalidParameter { name, value, expected });
         if !(gain.is_finite() && gain > 0.0) {
             return bad("member gain", gain, "finite and > 0");
         }
@@ -178,7 +178,7 @@ impl Member {
         } else {
             vec![self.tau1, 1.0]
         };
-        TransferFunction::new(&[self.gain], &den)?.with_dead_time(self.theta)
+        Ok(TransferFunction::new(&[self.gain], &den)?.with_dead_time(self.theta)?)
     }
 
     /// The member's open-loop unit-step response from rest, as a bump test records it: sampled
@@ -200,12 +200,13 @@ impl Member {
 /// What a bump test shows without a model: `K̂` and `T̂₆₃`.
 ///
 /// ```
-/// use pid_plant::{family::BumpScales, identify::StepResponse, DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_plant::{DelayRounding, DiscretePlant, Discretisation, TransferFunction};
+/// use pid_tune::{family::BumpScales, identify::StepResponse};
 /// // 2 e^{−3s}/(5s + 1): 63 % of the change at θ + τ = 8 s.
 /// let p = DiscretePlant::new(&TransferFunction::fopdt(2.0, 5.0, 3.0)?, 0.1, Discretisation::Zoh, DelayRounding::Exact)?;
 /// let s = BumpScales::of(&StepResponse::new(0.1, 0.5, p.simulate(&[0.5; 1000]))?)?;
 /// assert!((s.gain - 2.0).abs() < 1e-6 && (s.t63 - 8.0).abs() < 0.01);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BumpScales {
@@ -228,7 +229,7 @@ impl BumpScales {
         let settled = last.iter().sum::<f64>() / tail as f64;
         let gain = settled / resp.step();
         if !(gain.is_finite() && gain > 0.0) {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "bump test gain",
                 value: gain,
                 expected: "a response that settles in the step's direction (a direct-acting, self-regulating plant)",
@@ -238,7 +239,7 @@ impl BumpScales {
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
         let drift = (mean(&last[half..]) - mean(&last[..half.max(1)])).abs();
         if drift > 0.02 * settled.abs() {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "bump test drift",
                 value: drift / settled.abs(),
                 expected: "a settled response (its last tenth within 2 % of the change): record longer, or the plant integrates",
@@ -247,7 +248,7 @@ impl BumpScales {
         let level = 0.632 * settled;
         let above = |v: f64| (v - level) * settled.signum() >= 0.0;
         if above(y[0]) {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "bump test t63",
                 value: y[0],
                 expected: "a response that starts below 63 % of its change (the step at sample 0)",
@@ -270,7 +271,7 @@ impl BumpScales {
 /// headroom, nothing from a model.
 ///
 /// ```
-/// let r = pid_plant::family::LoopRule::default();
+/// let r = pid_tune::family::LoopRule::default();
 /// assert_eq!((r.samples_per_t63, r.horizon_t63, r.setpoint), (20.0, 15.0, 1.0));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -292,15 +293,15 @@ impl Default for LoopRule {
 
 impl LoopRule {
     /// Checks the fields (the error names the field): finite, `samples_per_t63 ≥ 1`,
-    /// `horizon_t63 > 0`, `setpoint > 0`, and at most [`crate::MAX_HORIZON`] samples.
+    /// `horizon_t63 > 0`, `setpoint > 0`, and at most [`pid_plant::MAX_HORIZON`] samples.
     ///
     /// ```
-    /// use pid_plant::family::LoopRule;
+    /// use pid_tune::family::LoopRule;
     /// assert!(LoopRule::default().validate().is_ok());
     /// assert!(LoopRule { horizon_t63: 0.0, ..LoopRule::default() }.validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<()> {
-        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        let bad = |name, value, expected| Err(TuneError::InvalidParameter { name, value, expected });
         if !(self.samples_per_t63.is_finite() && self.samples_per_t63 >= 1.0) {
             return bad("samples_per_t63", self.samples_per_t63, ">= 1");
         }
@@ -311,12 +312,8 @@ impl LoopRule {
             return bad("setpoint", self.setpoint, "> 0 (a step up from rest)");
         }
         let samples = (self.horizon_t63 * self.samples_per_t63).round();
-        if samples > crate::closed_loop::MAX_HORIZON as f64 {
-            return Err(PlantError::TooLarge {
-                what: "horizon (samples)",
-                value: samples,
-                max: crate::closed_loop::MAX_HORIZON,
-            });
+        if samples > pid_plant::MAX_HORIZON as f64 {
+            return Err(TuneError::TooLarge { what: "horizon (samples)", value: samples, max: pid_plant::MAX_HORIZON });
         }
         Ok(())
     }
@@ -324,7 +321,7 @@ impl LoopRule {
     /// `(Δt, horizon in samples, actuator)` for a plant with these scales and `headroom`: the
     /// actuator is `[0, headroom · setpoint/K̂]`.
     pub fn sizes(&self, scales: &BumpScales, headroom: f64) -> Result<(f64, usize, Saturation)> {
-        let bad = |name, value, expected| Err(PlantError::InvalidParameter { name, value, expected });
+        let bad = |name, value, expected| Err(TuneError::InvalidParameter { name, value, expected });
         self.validate()?;
         if !(headroom.is_finite() && headroom > 1.0) {
             return bad("headroom", headroom, "> 1 (the actuator must reach past the setpoint's input)");
@@ -349,7 +346,7 @@ impl LoopRule {
         let scales = BumpScales::of(bump_test)?;
         let (dt, horizon, actuator) = self.sizes(&scales, member.headroom)?;
         let plant = DiscretePlant::new(&member.transfer_function()?, dt, Discretisation::Zoh, DelayRounding::Nearest)?;
-        ClosedLoop::new(plant, actuator, PidOptions::default(), Profile::constant(self.setpoint)?, horizon)
+        Ok(ClosedLoop::new(plant, actuator, PidOptions::default(), Profile::constant(self.setpoint)?, horizon)?)
     }
 }
 
@@ -425,7 +422,7 @@ mod tests {
             (Family { headroom: [1.0, 3.0], ..f }, "family headroom"),
         ] {
             match bad.sample(&mut rng) {
-                Err(PlantError::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
+                Err(TuneError::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
                 other => panic!("{bad:?}: {other:?}"),
             }
         }
@@ -433,7 +430,7 @@ mod tests {
         let g = TransferFunction::new(&[1.0], &[1.0, 0.0]).unwrap();
         let p = DiscretePlant::new(&g, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
         let resp = StepResponse::new(0.1, 1.0, p.simulate(&[1.0; 200])).unwrap();
-        assert!(matches!(BumpScales::of(&resp), Err(PlantError::InvalidParameter { name: "bump test drift", .. })));
+        assert!(matches!(BumpScales::of(&resp), Err(TuneError::InvalidParameter { name: "bump test drift", .. })));
         // A reverse-acting one falls.
         let p = DiscretePlant::new(
             &TransferFunction::fopdt(-1.0, 1.0, 0.0).unwrap(),
@@ -443,12 +440,12 @@ mod tests {
         )
         .unwrap();
         let resp = StepResponse::new(0.1, 1.0, p.simulate(&[1.0; 200])).unwrap();
-        assert!(matches!(BumpScales::of(&resp), Err(PlantError::InvalidParameter { name: "bump test gain", .. })));
+        assert!(matches!(BumpScales::of(&resp), Err(TuneError::InvalidParameter { name: "bump test gain", .. })));
         let s = BumpScales { gain: 1.0, t63: 1.0 };
         assert!(LoopRule::default().sizes(&s, 0.5).is_err());
         assert!(matches!(
             LoopRule::default().sizes(&BumpScales { gain: f64::NAN, t63: 1.0 }, 5.0),
-            Err(PlantError::InvalidParameter { name: "bump test gain", .. })
+            Err(TuneError::InvalidParameter { name: "bump test gain", .. })
         ));
         for (args, name) in [
             ((0.0, 1.0, 0.0, 0.0, 2.0), "member gain"),
@@ -459,7 +456,7 @@ mod tests {
         ] {
             let (k, t1, t2, th, h) = args;
             assert!(
-                matches!(Member::new(k, t1, t2, th, h), Err(PlantError::InvalidParameter { name: n, .. }) if n == name)
+                matches!(Member::new(k, t1, t2, th, h), Err(TuneError::InvalidParameter { name: n, .. }) if n == name)
             );
         }
         assert!(serde_json::from_str::<Member>(r#"{"gain":1,"tau1":1,"tau2":2,"theta":0,"headroom":3}"#).is_err());

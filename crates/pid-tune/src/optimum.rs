@@ -12,17 +12,18 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::batch::LANES;
-use crate::closed_loop::{ClosedLoop, Trajectory};
-use crate::error::{PlantError, Result};
-use crate::gain_box::GainBox;
-use crate::gains::Gains;
-use crate::plant::Plant;
+use crate::error::{Result, TuneError};
+use pid_plant::GainBox;
+use pid_plant::Gains;
+use pid_plant::Plant;
+use pid_plant::PlantError;
+use pid_plant::batch::LANES;
+use pid_plant::{ClosedLoop, Trajectory};
 
 /// Options of the Nelder–Mead polish.
 ///
 /// ```
-/// let o = pid_plant::NelderMeadOptions::default();
+/// let o = pid_tune::NelderMeadOptions::default();
 /// assert_eq!(o.max_evaluations, 2000);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -62,17 +63,17 @@ pub const MAX_NELDER_MEAD_DIM: usize = 1 << 12;
 /// Minimises `f` over the box `[lo, hi]` by Nelder–Mead (reflection 1, expansion 2, contraction
 /// ½, shrink ½), projecting every trial point onto the box. The initial simplex is `x0` plus
 /// `step[i]` along each axis (minus, where plus leaves the box). Deterministic. Errors on
-/// lengths that differ, a box that is not finite and ordered ([`PlantError::InvalidGainBox`]),
+/// lengths that differ, a box that is not finite and ordered (([`pid_plant::PlantError::InvalidGainBox`])),
 /// or a step that is not finite and `> 0` or an `x0` that is not finite
-/// ([`PlantError::InvalidParameter`]), and on more than [`MAX_NELDER_MEAD_DIM`] dimensions
-/// ([`PlantError::TooLarge`]: the simplex holds `n + 1` points of `n`).
+/// ([`TuneError::InvalidParameter`]), and on more than [`MAX_NELDER_MEAD_DIM`] dimensions
+/// ([`TuneError::TooLarge`]: the simplex holds `n + 1` points of `n`).
 ///
 /// ```
-/// use pid_plant::{nelder_mead, NelderMeadOptions};
+/// use pid_tune::{nelder_mead, NelderMeadOptions};
 /// let r = nelder_mead(|x| (x[0] - 1.0).powi(2) + (x[1] + 3.0).powi(2), &[0.0, 0.0], &[0.5, 0.5],
 ///                     &[-5.0, -2.0], &[5.0, 5.0], NelderMeadOptions::default())?;
 /// assert!((r.x[0] - 1.0).abs() < 1e-6 && (r.x[1] + 2.0).abs() < 1e-9); // x₁ = −3 is outside: bound
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn nelder_mead(
     mut f: impl FnMut(&[f64]) -> f64,
@@ -84,29 +85,29 @@ pub fn nelder_mead(
 ) -> Result<NelderMeadResult> {
     let n = x0.len();
     if n == 0 || step.len() != n || lo.len() != n || hi.len() != n {
-        return Err(PlantError::InvalidParameter {
+        return Err(TuneError::InvalidParameter {
             name: "nelder_mead dimension",
             value: n as f64,
             expected: "x0, step, lo, hi of one non-zero length",
         });
     }
     if n > MAX_NELDER_MEAD_DIM {
-        return Err(PlantError::TooLarge { what: "nelder_mead dimension", value: n as f64, max: MAX_NELDER_MEAD_DIM });
+        return Err(TuneError::TooLarge { what: "nelder_mead dimension", value: n as f64, max: MAX_NELDER_MEAD_DIM });
     }
     for i in 0..n {
         if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
-            return Err(PlantError::InvalidGainBox { dim: i, lo: lo[i], hi: hi[i] });
+            return Err(PlantError::InvalidGainBox { dim: i, lo: lo[i], hi: hi[i] }.into());
         }
         if !x0[i].is_finite() {
             // A NaN would pass the projection and every comparison: "converged" at once.
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "nelder_mead x0",
                 value: x0[i],
                 expected: "a finite starting point",
             });
         }
         if !(step[i].is_finite() && step[i] > 0.0) {
-            return Err(PlantError::InvalidParameter {
+            return Err(TuneError::InvalidParameter {
                 name: "nelder_mead step",
                 value: step[i],
                 expected: "a finite step > 0",
@@ -189,12 +190,13 @@ pub fn nelder_mead(
 /// How the grid of [`find_optimum`] is laid out.
 ///
 /// ```
-/// use pid_plant::{paper, find_optimum, Grid, OptimumSearch};
+/// use pid_plant::paper;
+/// use pid_tune::{find_optimum, Grid, OptimumSearch};
 /// // About 1000 points: 10 along each axis of the paper's Case I box.
 /// let search = OptimumSearch { grid: Grid::Points(1000), refine: None };
 /// let opt = find_optimum(&paper::closed_loop()?, &paper::case_i_box(), &search)?;
 /// assert_eq!((opt.grid_points, opt.grid_step), (1000, [15.0 / 9.0, 15.0 / 9.0, 10.0 / 9.0]));
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Grid {
@@ -215,7 +217,7 @@ impl Grid {
                 for i in 0..3 {
                     let name = ["step kp", "step ti", "step td"][i];
                     if !(step[i].is_finite() && step[i] > 0.0) {
-                        return Err(PlantError::InvalidParameter {
+                        return Err(TuneError::InvalidParameter {
                             name,
                             value: step[i],
                             expected: "a finite step > 0",
@@ -223,7 +225,7 @@ impl Grid {
                     }
                     // A step longer than the box would search one corner of it and call that the optimum.
                     if hi[i] > lo[i] && step[i] > hi[i] - lo[i] {
-                        return Err(PlantError::InvalidParameter {
+                        return Err(TuneError::InvalidParameter {
                             name,
                             value: step[i],
                             expected: "a step no longer than the box's extent along it",
@@ -234,7 +236,7 @@ impl Grid {
             }
             Grid::Points(n) => {
                 if n > MAX_GRID_POINTS {
-                    return Err(PlantError::TooLarge { what: "grid points", value: n as f64, max: MAX_GRID_POINTS });
+                    return Err(TuneError::TooLarge { what: "grid points", value: n as f64, max: MAX_GRID_POINTS });
                 }
                 let k = (0..3).filter(|&i| hi[i] > lo[i]).count() as u32;
                 if k == 0 {
@@ -251,7 +253,7 @@ impl Grid {
                     m += 1;
                 }
                 if !fits(2) {
-                    return Err(PlantError::InvalidParameter {
+                    return Err(TuneError::InvalidParameter {
                         name: "grid points",
                         value: n as f64,
                         expected: "at least 2 per free axis of the box (2^k in all)",
@@ -266,7 +268,7 @@ impl Grid {
 /// How to search a gain box: the grid, then (optionally) a bounded Nelder–Mead polish.
 ///
 /// ```
-/// use pid_plant::{Grid, OptimumSearch};
+/// use pid_tune::{Grid, OptimumSearch};
 /// let s = OptimumSearch::default();
 /// assert_eq!(s.grid, Grid::Points(1_000_000));
 /// assert_eq!(OptimumSearch::with_step([0.1; 3]).grid, Grid::Step([0.1; 3]));
@@ -393,15 +395,16 @@ fn scan<P: Plant + Clone + Send + Sync>(
 /// The grid runs in parallel on rayon's pool, each worker on its own clone of the loop; the
 /// result is bit-identical whatever the thread count. That, and the pruning's exactness, assume
 /// that a run depends only on its gains, as on any noise-free plant; on a plant measured with
-/// noise ([`crate::MeasurementNoise`]) every run is one draw, and the answer is the best draw.
+/// noise ([`pid_plant::MeasurementNoise`]) every run is one draw, and the answer is the best draw.
 ///
 /// ```
-/// use pid_plant::{paper, find_optimum, GainBox, OptimumSearch};
+/// use pid_plant::{paper, GainBox};
+/// use pid_tune::{find_optimum, OptimumSearch};
 /// let lp = paper::closed_loop()?;
 /// let coarse = OptimumSearch::with_step([1.0; 3]);
 /// let opt = find_optimum(&lp, &paper::case_i_box(), &coarse)?;
 /// assert!(opt.ise <= opt.grid_ise);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn find_optimum<P: Plant + Clone + Send + Sync>(
     lp: &ClosedLoop<P>,
@@ -410,7 +413,7 @@ pub fn find_optimum<P: Plant + Clone + Send + Sync>(
 ) -> Result<Optimum> {
     let step = search.grid.steps(bounds)?;
     let (lo, hi) = (bounds.low(), bounds.high());
-    let too_many = |value: f64| PlantError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
+    let too_many = |value: f64| TuneError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
     let mut dims = [0usize; 3];
     for i in 0..3 {
         dims[i] = grid_axis(lo[i], hi[i], step[i]).ok_or_else(|| too_many((hi[i] - lo[i]) / step[i]))?;
@@ -431,7 +434,7 @@ pub fn find_optimum<P: Plant + Clone + Send + Sync>(
     }
     let (grid_ise, idx) = best;
     if idx == usize::MAX {
-        return Err(PlantError::NoStableGains { points: grid_points });
+        return Err(TuneError::NoStableGains { points: grid_points });
     }
     let grid_point = [at(0, idx / (dims[1] * dims[2])), at(1, (idx / dims[2]) % dims[1]), at(2, idx % dims[2])];
     let grid_gains = bounds.gains(grid_point)?;

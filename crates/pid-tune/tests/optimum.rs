@@ -1,6 +1,7 @@
 //! The global-optimum search: exact against brute force, deterministic across threads.
 
 use pid_plant::*;
+use pid_tune::*;
 
 fn coarse() -> OptimumSearch {
     OptimumSearch::with_step([1.0, 1.0, 1.0])
@@ -118,4 +119,35 @@ fn a_noisy_plant_still_gets_an_answer() {
             .unwrap();
         assert!(opt.grid_ise.is_finite() && opt.grid_ise > 0.0, "{opt:?}");
     }
+}
+
+#[test]
+fn find_optimum_in_lanes_finds_the_same_bits_as_one_by_one() {
+    let lp = pid_plant::paper::closed_loop().unwrap();
+    let scalar = pid_plant::ClosedLoop::new(
+        pid_plant::batch::OneByOne(lp.plant().clone()),
+        lp.actuator(),
+        lp.options(),
+        lp.setpoint().clone(),
+        lp.horizon(),
+    )
+    .unwrap();
+    let search = pid_tune::OptimumSearch { grid: pid_tune::Grid::Points(20_000), refine: None };
+    let (a, b) = (
+        pid_tune::find_optimum(&lp, &pid_plant::paper::case_i_box(), &search).unwrap(),
+        pid_tune::find_optimum(&scalar, &pid_plant::paper::case_i_box(), &search).unwrap(),
+    );
+    assert_eq!(a.grid_ise.to_bits(), b.grid_ise.to_bits());
+    assert_eq!(a.grid_gains, b.grid_gains);
+    // And the loop without `linear` answers `ise_batch` one by one with the same bits.
+    let gains: Vec<Gains> = (0..38)
+        .map(|k| {
+            let k = k as f64;
+            Gains::new(0.3 * k, 2.0 + (k * 1.7) % 13.0, (k * 0.9) % 6.0).unwrap()
+        })
+        .collect();
+    let (mut x, mut y) = (vec![0.0; gains.len()], vec![0.0; gains.len()]);
+    lp.clone().ise_batch(&gains, 5000.0, &mut x).unwrap();
+    scalar.clone().ise_batch(&gains, 5000.0, &mut y).unwrap();
+    assert_eq!(x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), y.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
 }

@@ -1,9 +1,9 @@
 //! Relay-feedback tests against the exact frequency response: the whole benchmark batch,
 //! hysteresis, an asymmetric relay, measurement noise, and autotune started from a relay test.
 
-use pid_plant::{
-    AutotuneOptions, DelayRounding, DiscretePlant, Discretisation, Plant, PlantError, Saturation, TransferFunction,
-    autotune,
+use pid_plant::{DelayRounding, DiscretePlant, Discretisation, Plant, Saturation, TransferFunction};
+use pid_tune::{
+    AutotuneOptions, Experiments, TuneError, autotune,
     benchmark::batch,
     relay::{RelayOptions, UltimatePoint, relay_test},
 };
@@ -18,7 +18,7 @@ fn the_refined_ultimate_point_is_within_target_on_every_batch_plant_with_a_cross
     for p in batch().unwrap() {
         let exact = match UltimatePoint::of(&p.plant) {
             Ok(u) => u,
-            Err(PlantError::NoPhaseCrossover { .. }) => continue,
+            Err(TuneError::NoPhaseCrossover { .. }) => continue,
             Err(e) => panic!("{}: {e}", p.name),
         };
         let (mut lp, _) = p.setup().unwrap();

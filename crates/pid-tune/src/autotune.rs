@@ -6,25 +6,27 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::closed_loop::{ClosedLoop, Trajectory};
-use crate::discrete::{DelayRounding, DiscretePlant, Discretisation};
-use crate::error::{PlantError, Result};
-use crate::gain_box::GainBox;
-use crate::gains::Gains;
+use crate::error::{Result, TuneError};
+use crate::experiments::Experiments;
 use crate::identify::{Fit, REST_SAMPLES, StepResponse, identify, model_for_rule};
 use crate::optimum::{Grid, NelderMeadOptions, OptimumSearch, find_optimum, nelder_mead};
-use crate::plant::Plant;
 use crate::relay::{RelayOptions, RelayTest, UltimateRule, relay_test};
 use crate::tuning::Rule;
+use pid_plant::GainBox;
+use pid_plant::Gains;
+use pid_plant::Plant;
+use pid_plant::{ClosedLoop, Trajectory};
+use pid_plant::{DelayRounding, DiscretePlant, Discretisation};
 
 /// The open- or closed-loop experiment [`autotune`] identifies the plant from.
 ///
 /// ```
-/// use pid_plant::{paper, relay::RelayOptions, Start};
+/// use pid_plant::paper;
+/// use pid_tune::{relay::RelayOptions, Start};
 /// let bump = Start::Bump { step: 10.0 };
 /// let relay = Start::Relay(RelayOptions::for_loop(&paper::closed_loop()?));
 /// assert_ne!(bump, relay);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Start {
@@ -43,8 +45,8 @@ pub enum Start {
 /// How [`autotune`] runs.
 ///
 /// ```
-/// let o = pid_plant::AutotuneOptions::new(0.5, 20);
-/// assert_eq!((o.start, o.budget, o.model_grid_points), (pid_plant::Start::Bump { step: 0.5 }, 20, 20_000));
+/// let o = pid_tune::AutotuneOptions::new(0.5, 20);
+/// assert_eq!((o.start, o.budget, o.model_grid_points), (pid_tune::Start::Bump { step: 0.5 }, 20, 20_000));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AutotuneOptions {
@@ -67,13 +69,14 @@ impl AutotuneOptions {
     /// The same, started from a relay test with `relay`'s options.
     ///
     /// ```
-    /// use pid_plant::{autotune, AutotuneOptions, paper, relay::RelayOptions};
+    /// use pid_plant::paper;
+    /// use pid_tune::{autotune, AutotuneOptions, relay::RelayOptions};
     /// let mut lp = paper::closed_loop()?;
     /// let o = AutotuneOptions::relay(RelayOptions::for_loop(&lp), 10);
     /// let r = autotune(&mut lp, &paper::case_i_box(), &o)?;
     /// assert!(r.relay_test.is_some() && r.bump_test.is_none());
     /// assert!(r.best.ise < 797.49 * 1.02, "within 2 % of the optimum: {}", r.best.ise);
-    /// # Ok::<(), pid_plant::PlantError>(())
+    /// # Ok::<(), pid_tune::TuneError>(())
     /// ```
     pub fn relay(relay: RelayOptions, budget: usize) -> Self {
         Self { start: Start::Relay(relay), ..Self::new(1.0, budget) }
@@ -125,19 +128,20 @@ pub struct Autotune {
 ///    the answer is the best run.
 ///
 /// ```
-/// use pid_plant::{autotune, AutotuneOptions, paper};
+/// use pid_plant::paper;
+/// use pid_tune::{autotune, AutotuneOptions};
 /// let mut lp = paper::closed_loop()?;
 /// let r = autotune(&mut lp, &paper::case_i_box(), &AutotuneOptions::new(10.0, 10))?;
 /// assert_eq!(r.experiments.len(), 10);
 /// assert!(r.best.ise < 797.49 * 1.02, "within 2 % of the optimum: {}", r.best.ise);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn autotune<P: Plant>(lp: &mut ClosedLoop<P>, gain_box: &GainBox, options: &AutotuneOptions) -> Result<Autotune> {
     if options.budget == 0 {
-        return Err(PlantError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
+        return Err(TuneError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
     }
     if !(options.simplex.is_finite() && options.simplex > 0.0) {
-        return Err(PlantError::InvalidParameter { name: "simplex", value: options.simplex, expected: "> 0" });
+        return Err(TuneError::InvalidParameter { name: "simplex", value: options.simplex, expected: "> 0" });
     }
     let dt = lp.dt();
     let horizon = lp.horizon();
@@ -198,12 +202,13 @@ pub fn autotune<P: Plant>(lp: &mut ClosedLoop<P>, gain_box: &GainBox, options: &
 /// returned in order. Each point is turned into gains by the box ([`GainBox::gains`]).
 ///
 /// ```
-/// use pid_plant::{paper, search_loop};
+/// use pid_plant::paper;
+/// use pid_tune::search_loop;
 /// let (mut lp, b) = (paper::closed_loop()?, paper::case_i_box());
 /// let runs = search_loop(&mut lp, &b, b.centre(), [1.5, 1.5, 1.0], 30)?;
 /// assert_eq!(runs.len(), 30);
 /// assert!(runs.iter().map(|r| r.ise).fold(f64::INFINITY, f64::min) < runs[0].ise);
-/// # Ok::<(), pid_plant::PlantError>(())
+/// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn search_loop<P: Plant>(
     lp: &mut ClosedLoop<P>,
@@ -213,7 +218,7 @@ pub fn search_loop<P: Plant>(
     budget: usize,
 ) -> Result<Vec<Experiment>> {
     if budget == 0 {
-        return Err(PlantError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
+        return Err(TuneError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
     }
     let (lo, hi) = (gain_box.low(), gain_box.high());
     let mut traj = Trajectory::with_capacity(lp.horizon());
@@ -242,14 +247,14 @@ pub fn search_loop<P: Plant>(
         nm,
     )?;
     match failure {
-        Some(e) => Err(e),
+        Some(e) => Err(e.into()),
         None => Ok(experiments),
     }
 }
 
 /// The run with the least ISE (the first of equals).
 pub fn best_of(experiments: &[Experiment]) -> Result<Experiment> {
-    experiments.iter().copied().min_by(|a, b| a.ise.total_cmp(&b.ise)).ok_or(PlantError::InvalidParameter {
+    experiments.iter().copied().min_by(|a, b| a.ise.total_cmp(&b.ise)).ok_or(TuneError::InvalidParameter {
         name: "experiments",
         value: 0.0,
         expected: "at least one closed-loop run",

@@ -1,0 +1,95 @@
+//! The one error type of this crate.
+
+use pid_plant::PlantError;
+
+/// Everything that can go wrong identifying a plant, running an experiment or searching for gains.
+///
+/// A plant's, a loop's or a controller's own error travels as [`TuneError::Plant`] (it is
+/// `#[error(transparent)]`: the message is the plant's). Every other variant carries the
+/// offending value, so a message is enough to find the mistake.
+///
+/// ```
+/// use pid_plant::{PlantError, TransferFunction};
+/// use pid_tune::{TuneError, tuning::Rule};
+/// let no_delay = TransferFunction::fopdt(1.0, 10.0, 0.0)?;
+/// // Ziegler–Nichols' open-loop rule divides by the dead time.
+/// assert!(matches!(Rule::ZieglerNichols.gains(&no_delay), Err(TuneError::InvalidParameter { name: "theta", .. })));
+/// // A plant's own error, matched through this crate's.
+/// let err: TuneError = TransferFunction::new(&[1.0], &[0.0, 1.0]).unwrap_err().into();
+/// assert!(matches!(err, TuneError::Plant(PlantError::ZeroLeadingDenominator)));
+/// # Ok::<(), TuneError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TuneError {
+    /// From the plant, the loop or the controller (`pid-plant`).
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// A parameter of a rule, an experiment or a search outside its domain.
+    #[error("parameter {name} = {value} is invalid: expected {expected}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// The value found.
+        value: f64,
+        /// What was expected, in words.
+        expected: &'static str,
+    },
+    /// A size that would exhaust memory or time (checked before anything is allocated).
+    #[error("{what} = {value} is too large: at most {max}")]
+    TooLarge {
+        /// What was too large.
+        what: &'static str,
+        /// The size asked for.
+        value: f64,
+        /// The documented limit.
+        max: usize,
+    },
+    /// A recorded sample (of a bump test) that is NaN or infinite.
+    #[error("{which} sample {index} is not finite: {value}")]
+    NonFiniteSample {
+        /// The record (`"step response"`, `"step data t"`, …).
+        which: &'static str,
+        /// Its row.
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// Every point of a searched grid diverged (or none was a valid controller).
+    #[error("no gains on the {points}-point grid give a closed loop that stays bounded")]
+    NoStableGains {
+        /// Grid points tried.
+        points: usize,
+    },
+    /// A model reduction (half rule) that this crate does not support for the given plant.
+    #[error("cannot reduce the model: {reason}")]
+    NotReducible {
+        /// Why not.
+        reason: &'static str,
+    },
+    /// The plant's phase never reaches −180°, so it has no ultimate gain and period (and a relay
+    /// cannot make it oscillate), or a rule from the ultimate point does not apply.
+    #[error("no phase crossover: {reason}")]
+    NoPhaseCrossover {
+        /// Why not.
+        reason: &'static str,
+    },
+    /// A relay test ended without a steady oscillation to measure.
+    #[error("the relay test found no limit cycle after {samples} samples and {switches} switches: {reason}")]
+    NoLimitCycle {
+        /// Samples run.
+        samples: usize,
+        /// Relay switches seen.
+        switches: usize,
+        /// What went wrong and what to change.
+        reason: &'static str,
+    },
+}
+
+/// Shorthand for `Result<T, TuneError>`.
+pub type Result<T> = core::result::Result<T, TuneError>;
+
+/// A sampling interval a loop would accept, or the plant crate's own error for it.
+pub(crate) fn check_dt(dt: f64) -> Result<f64> {
+    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }.into()) }
+}
