@@ -162,6 +162,10 @@ pub enum PlantError {
         /// The documented limit.
         max: usize,
     },
+    /// A linear analysis (margins, frequency response) of a plant that offers no linear model
+    /// ([`crate::Plant::linear`] is `None`: a nonlinear simulator or a real process).
+    #[error("the plant has no linear model (Plant::linear is None): margins need one, e.g. an identified model")]
+    NotLinear,
     /// A linear solve met a singular matrix (e.g. Tustin with a pole at `s = 2/Δt`).
     #[error("singular matrix in {context}")]
     Singular {

@@ -18,6 +18,9 @@
 //! * [`ClosedLoop`] — any [`Plant`] under a PID for `K` samples into a reusable [`Trajectory`]
 //!   without allocating; [`Metrics`] — ISE, IAE, ITAE, overshoot, rise and settling time,
 //!   steady-state error, total variation of `u`.
+//! * [`Margins`] — the loop's robustness margins (`Ms`, `Mt`, gain and phase margins with their
+//!   crossovers, delay margin, `Mks`, bandwidth) from its exact discrete frequency response
+//!   ([`FrequencyResponse`], [`ClosedLoop::margins`]).
 //! * [`batch`] — [`ClosedLoop::ise_batch`]: many gain triples on one loop at once, in SIMD lanes,
 //!   bit-identical to one run at a time (the optimum search and random search use it).
 //! * [`paper`] — the paper's plant, loop and gain boxes.
@@ -59,6 +62,7 @@ mod dead_time;
 mod discrete;
 mod error;
 mod expm;
+mod frequency;
 mod gain_box;
 mod gains;
 mod metrics;
@@ -72,6 +76,9 @@ pub use dead_time::DeadTime;
 pub use discrete::{DelayRounding, DiscretePlant, Discretisation, MAX_DELAY_SAMPLES};
 pub use error::{PlantError, Result};
 pub use expm::expm;
+pub use frequency::{
+    DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, closed_loop_poles,
+};
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::Gains;
 pub use metrics::Metrics;

@@ -1,0 +1,613 @@
+//! The loop's frequency response and its robustness margins, exactly for the discrete loop that
+//! [`ClosedLoop`] simulates.
+//!
+//! The loop transfer function is `L(z) = C(z) P(z)` at `z = e^{jωΔt}`, `0 < ω ≤ π/Δt`:
+//!
+//! * `P(z) = z^{−d} (C_d (zI − A_d)^{−1} B_d + D_d)`: the [`DiscretePlant`] with its whole-sample
+//!   dead time `d`, as the loop drives it;
+//! * `C(z) = Kp + Ki'/(1 − z^{−1}) + Kd' (1 − z^{−1})/(1 − a z^{−1})`: the [`crate::Pid`] exactly
+//!   as it computes (`Ki' = Ki Δt` with the rectangle integral, `Ki` with the paper's plain sum;
+//!   `a = T_f/(T_f + Δt)` the derivative filter's pole, 0 unfiltered; `Kd' = (1 − a) Kd/Δt`).
+//!
+//! Derivative on the measurement and on the error give the same feedback `C(z)`: they differ
+//! only in how the setpoint enters, not in the loop the measurement closes. The saturation and
+//! the anti-windup are not linear and not part of `L`: the margins are those of the loop inside
+//! its limits.
+//!
+//! From `L`: the sensitivity `S = 1/(1 + L)`, the complementary sensitivity `T = L/(1 + L)`
+//! (`S + T = 1`) and the noise sensitivity `C S` (how measurement noise reaches the actuator),
+//! and their peaks [`Margins::ms`], [`Margins::mt`], [`Margins::mks`]; the gain margin at the
+//! phase crossover, the phase margin at the gain crossover, the delay margin, and Skogestad's
+//! sensitivity bandwidth (`docs/ROBUSTNESS.md` has the definitions in full).
+
+use core::f64::consts::PI;
+
+use faer::Mat;
+use num_complex::Complex64;
+use serde::Serialize;
+
+use crate::closed_loop::ClosedLoop;
+use crate::discrete::DiscretePlant;
+use crate::error::{PlantError, Result};
+use crate::gains::Gains;
+use crate::pid::{Pid, PidOptions};
+use crate::plant::Plant;
+
+/// The frequency grid's default size: log-spaced over the five decades below the Nyquist
+/// frequency `π/Δt`, 400 points a decade.
+pub const DEFAULT_FREQUENCY_POINTS: usize = 2000;
+
+/// The most points a frequency grid may have.
+pub const MAX_FREQUENCY_POINTS: usize = 1 << 22;
+
+/// Decades of the grid below the Nyquist frequency.
+const DECADES: f64 = 5.0;
+
+/// Robustness margins of a loop, from its exact frequency response.
+///
+/// Frequencies are in rad/s, the phase margin in degrees, the delay margin in seconds. A margin
+/// that does not exist (no phase crossover: no gain margin) is `None`, serialised as `null`.
+/// The peaks are over `0 < ω ≤ π/Δt`, refined beyond the grid to the peak itself (a
+/// golden-section search between the grid points beside the largest one).
+///
+/// ```
+/// use pid_plant::{paper, Gains};
+/// let lp = paper::closed_loop()?;
+/// let m = lp.margins(Gains::new(2.0, 12.0, 4.0)?)?;
+/// assert!(m.stable && m.ms > 1.0 && m.gm.unwrap() > 1.0 && m.pm.unwrap() > 0.0);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Margins {
+    /// Every closed-loop pole strictly inside the unit circle. The other numbers are computed
+    /// either way; of an unstable loop they do not mean robustness.
+    pub stable: bool,
+    /// `Ms = max |S|`, the sensitivity peak: `1/Ms` is the shortest distance from `L` to `−1`.
+    pub ms: f64,
+    /// `Mt = max |T|`, the complementary sensitivity peak.
+    pub mt: f64,
+    /// Gain margin: `1/|L(ω180)|` at the phase crossover (`L` real and negative, `|L| < 1`)
+    /// nearest to `−1`; the factor by which `Kp` can grow before the loop oscillates.
+    pub gm: Option<f64>,
+    /// The phase-crossover frequency of [`Margins::gm`], rad/s.
+    pub w180: Option<f64>,
+    /// Phase margin in degrees, `180° + arg L(ωc)` at the gain crossover `|L(ωc)| = 1` where it
+    /// is smallest.
+    pub pm: Option<f64>,
+    /// The gain-crossover frequency of [`Margins::pm`], rad/s.
+    pub wc: Option<f64>,
+    /// Delay margin in seconds: the smallest extra dead time that destabilises the loop, `PM/ωc`
+    /// (radians over rad/s) minimised over the gain crossovers.
+    pub delay_margin: Option<f64>,
+    /// `Mks = max |C S|`, the peak gain from measurement noise to the actuator (in actuator units
+    /// per unit of measurement).
+    pub mks: f64,
+    /// Sensitivity bandwidth, rad/s: the lowest frequency at which `|S|` reaches `1/√2` from
+    /// below (where feedback stops helping). `None` when `|S|` starts above it (no integral
+    /// action and a low loop gain) or never reaches it.
+    pub bandwidth: Option<f64>,
+}
+
+/// One frequency of a loop's response: what a Bode or Nyquist plot draws.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LoopPoint {
+    /// Frequency, rad/s.
+    pub omega: f64,
+    /// `L(e^{jωΔt})`.
+    #[serde(serialize_with = "complex")]
+    pub l: Complex64,
+    /// `C(e^{jωΔt})`.
+    #[serde(serialize_with = "complex")]
+    pub c: Complex64,
+}
+
+impl LoopPoint {
+    /// `S = 1/(1 + L)`.
+    pub fn s(&self) -> Complex64 {
+        (Complex64::new(1.0, 0.0) + self.l).inv()
+    }
+    /// `T = L/(1 + L)`.
+    pub fn t(&self) -> Complex64 {
+        self.l / (Complex64::new(1.0, 0.0) + self.l)
+    }
+}
+
+fn complex<S: serde::Serializer>(z: &Complex64, s: S) -> core::result::Result<S::Ok, S::Error> {
+    [z.re, z.im].serialize(s)
+}
+
+/// The linear controller `C(z)` of a [`crate::Pid`]: `Kp + Ki'/(1 − z⁻¹) + Kd'(1 − z⁻¹)/(1 − a z⁻¹)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Controller {
+    kp: f64,
+    ki: f64,
+    kd: f64,
+    a: f64,
+}
+
+impl Controller {
+    fn new(gains: Gains, options: &PidOptions, dt: f64) -> Self {
+        let ([[kp], [ki], [kd]], a) = Pid::coefficients_of(&[gains], options, dt);
+        Self { kp, ki, kd, a }
+    }
+
+    /// `C` at `z⁻¹ = zinv`.
+    #[inline]
+    fn at(&self, zinv: Complex64) -> Complex64 {
+        let one = Complex64::new(1.0, 0.0);
+        let diff = one - zinv;
+        let mut c = Complex64::new(self.kp, 0.0);
+        if self.ki != 0.0 {
+            c += self.ki / diff;
+        }
+        if self.kd != 0.0 {
+            c += self.kd * diff / (one - self.a * zinv);
+        }
+        c
+    }
+}
+
+/// A plant's frequency response on a log-spaced grid up to the Nyquist frequency, computed once
+/// and then combined with any number of controllers (a search evaluates thousands).
+///
+/// ```
+/// use pid_plant::{paper, FrequencyResponse, Gains, PidOptions};
+/// let lp = paper::closed_loop()?;
+/// let fr = FrequencyResponse::of(lp.plant(), pid_plant::DEFAULT_FREQUENCY_POINTS)?;
+/// let m = fr.margins(Gains::new(2.0, 12.0, 4.0)?, &PidOptions::paper());
+/// assert_eq!(m, lp.margins(Gains::new(2.0, 12.0, 4.0)?)?);
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct FrequencyResponse {
+    plant: DiscretePlant,
+    omega: Vec<f64>,
+    /// `e^{−jωΔt}` at each grid frequency.
+    zinv: Vec<Complex64>,
+    /// `P(e^{jωΔt})`.
+    response: Vec<Complex64>,
+    /// Plant poles strictly outside the unit circle.
+    unstable_poles: usize,
+    /// Plant poles at `z = 1` (integrators).
+    integrators: usize,
+    /// Plant poles on the unit circle elsewhere: the grid passes through them and the
+    /// closed-loop poles are computed instead of counting encirclements.
+    on_circle: bool,
+}
+
+impl FrequencyResponse {
+    /// The plant's response at `points` log-spaced frequencies from `10⁻⁵ π/Δt` to `π/Δt`.
+    /// Errors on fewer than 16 points or more than [`MAX_FREQUENCY_POINTS`], or a plant whose
+    /// poles cannot be computed.
+    pub fn of(plant: &DiscretePlant, points: usize) -> Result<Self> {
+        if points < 16 {
+            return Err(PlantError::InvalidParameter {
+                name: "frequency points",
+                value: points as f64,
+                expected: "at least 16",
+            });
+        }
+        if points > MAX_FREQUENCY_POINTS {
+            return Err(PlantError::TooLarge {
+                what: "frequency points",
+                value: points as f64,
+                max: MAX_FREQUENCY_POINTS,
+            });
+        }
+        let dt = plant.dt();
+        let nyquist = PI / dt;
+        let omega: Vec<f64> = (0..points)
+            .map(|k| {
+                if k + 1 == points {
+                    nyquist
+                } else {
+                    nyquist * 10f64.powf(-DECADES * (1.0 - k as f64 / (points - 1) as f64))
+                }
+            })
+            .collect();
+        let zinv = omega.iter().map(|&w| Complex64::from_polar(1.0, -w * dt)).collect();
+        let (mut unstable_poles, mut integrators, mut on_circle) = (0, 0, false);
+        if plant.order() > 0 {
+            let poles = plant.a_matrix().eigenvalues().map_err(|_| PlantError::Singular { context: "plant poles" })?;
+            for p in poles {
+                let (r, one) = (p.norm(), (p - Complex64::new(1.0, 0.0)).norm());
+                if one < 1e-9 {
+                    integrators += 1;
+                } else if r > 1.0 + 1e-12 {
+                    unstable_poles += 1;
+                } else if r > 1.0 - 1e-12 {
+                    on_circle = true;
+                }
+            }
+        }
+        let mut fr =
+            Self { plant: plant.clone(), omega, zinv, response: Vec::new(), unstable_poles, integrators, on_circle };
+        fr.response = fr.omega.iter().map(|&w| fr.plant_at(w)).collect();
+        Ok(fr)
+    }
+
+    /// The grid's frequencies, rad/s (ascending; the last is `π/Δt`).
+    pub fn omega(&self) -> &[f64] {
+        &self.omega
+    }
+
+    /// `P(e^{jωΔt})` at the grid's frequencies.
+    pub fn plant_response(&self) -> &[Complex64] {
+        &self.response
+    }
+
+    /// The sampling interval, seconds.
+    pub fn dt(&self) -> f64 {
+        self.plant.dt()
+    }
+
+    /// `P(e^{jωΔt})` at any `ω`: `z^{−d} (C (zI − A)^{−1} B + D)` by a complex LU solve.
+    pub fn plant_at(&self, omega: f64) -> Complex64 {
+        let p = &self.plant;
+        let (n, dt) = (p.order(), p.dt());
+        let z = Complex64::from_polar(1.0, omega * dt);
+        let delay = Complex64::from_polar(1.0, -omega * dt * p.delay_samples() as f64);
+        if n == 0 {
+            return delay * p.feedthrough();
+        }
+        // (zI − A) x = B, Gaussian elimination with partial pivoting.
+        let mut m: Vec<Complex64> =
+            (0..n * n).map(|k| if k / n == k % n { z } else { Complex64::new(0.0, 0.0) } - p.a()[k]).collect();
+        let mut x: Vec<Complex64> = p.b().iter().map(|&b| Complex64::new(b, 0.0)).collect();
+        for col in 0..n {
+            let piv = (col..n).max_by(|&i, &j| m[i * n + col].norm().total_cmp(&m[j * n + col].norm())).unwrap_or(col);
+            if piv != col {
+                for k in 0..n {
+                    m.swap(col * n + k, piv * n + k);
+                }
+                x.swap(col, piv);
+            }
+            let d = m[col * n + col];
+            for row in col + 1..n {
+                let f = m[row * n + col] / d;
+                if f != Complex64::new(0.0, 0.0) {
+                    for k in col..n {
+                        let v = m[col * n + k];
+                        m[row * n + k] -= f * v;
+                    }
+                    let v = x[col];
+                    x[row] -= f * v;
+                }
+            }
+        }
+        for col in (0..n).rev() {
+            let mut s = x[col];
+            for k in col + 1..n {
+                s -= m[col * n + k] * x[k];
+            }
+            x[col] = s / m[col * n + col];
+        }
+        let cx: Complex64 = (0..n).map(|i| p.c()[i] * x[i]).sum();
+        delay * (cx + p.feedthrough())
+    }
+
+    /// The loop at the grid's frequencies: `L`, and `C`, for plotting (Bode, Nyquist).
+    pub fn loop_response(&self, gains: Gains, options: &PidOptions) -> Vec<LoopPoint> {
+        let c = Controller::new(gains, options, self.dt());
+        (0..self.omega.len())
+            .map(|k| {
+                let ck = c.at(self.zinv[k]);
+                LoopPoint { omega: self.omega[k], l: ck * self.response[k], c: ck }
+            })
+            .collect()
+    }
+
+    /// The loop at one frequency.
+    pub fn loop_at(&self, gains: Gains, options: &PidOptions, omega: f64) -> LoopPoint {
+        let c = Controller::new(gains, options, self.dt()).at(Complex64::from_polar(1.0, -omega * self.dt()));
+        LoopPoint { omega, l: c * self.plant_at(omega), c }
+    }
+
+    /// The margins of the loop with these gains, refined beyond the grid.
+    pub fn margins(&self, gains: Gains, options: &PidOptions) -> Margins {
+        self.margins_with(Controller::new(gains, options, self.dt()), true)
+    }
+
+    /// The margins on the grid alone (peaks at grid points, crossovers interpolated between
+    /// them): the fast form a search screens candidates with, within the grid's resolution
+    /// (`0.6 %` in frequency with the default grid) of [`FrequencyResponse::margins`].
+    pub fn grid_margins(&self, gains: Gains, options: &PidOptions) -> Margins {
+        self.margins_with(Controller::new(gains, options, self.dt()), false)
+    }
+
+    fn margins_with(&self, c: Controller, refine: bool) -> Margins {
+        let one = Complex64::new(1.0, 0.0);
+        let n = self.omega.len();
+        // Poles of L at z = 1: the plant's integrators and the controller's integral.
+        let m = self.integrators + usize::from(c.ki != 0.0);
+        let exact = |w: f64| {
+            let ck = c.at(Complex64::from_polar(1.0, -w * self.dt()));
+            (ck, ck * self.plant_at(w))
+        };
+        let (mut ms, mut mt, mut mks) = ((0.0, 0), (0.0, 0), (0.0, 0));
+        let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
+        let mut winding = 0.0;
+        let mut start_angle = 0.0;
+        let mut gm: Option<(f64, f64)> = None; // (|L|, ω)
+        let mut pm: Option<(f64, f64, f64)> = None; // (pm degrees, ω, delay margin)
+        let mut delay_margin: Option<f64> = None;
+        let mut bandwidth: Option<f64> = None;
+        let s_target = core::f64::consts::FRAC_1_SQRT_2;
+        let mut s_started_below = false;
+        for k in 0..n {
+            let ck = c.at(self.zinv[k]);
+            let l = ck * self.response[k];
+            let f = one + l;
+            let (s, t, cs) = (f.inv().norm(), (l / f).norm(), (ck / f).norm());
+            for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
+                if v > peak.0 || v.is_nan() {
+                    *peak = (v, k);
+                }
+            }
+            if k == 0 {
+                // The phase of 1 + L as ω → 0⁺ is that of K/(jω)^m for the m poles of L at z = 1
+                // (K real): of the two candidates, the one within π/2 of the first grid point.
+                let base = -(m as f64) * PI / 2.0;
+                let arg = f.arg();
+                let near = |cand: f64| principal(arg - cand).abs();
+                let cand = if near(base) <= near(base + PI) { base } else { base + PI };
+                start_angle = cand;
+                winding = cand + principal(arg - cand);
+                s_started_below = s < s_target;
+            } else {
+                winding += principal(f.arg() - (one + prev_l).arg());
+                let (w0, w1) = (self.omega[k - 1], self.omega[k]);
+                // Phase crossover: Im L changes sign with Re L < 0.
+                if (prev_l.im < 0.0) != (l.im < 0.0) || l.im == 0.0 {
+                    let cross = if refine {
+                        bisect(w0, w1, |w| exact(w).1.im, prev_l.im)
+                    } else {
+                        interpolate(w0, w1, prev_l.im, l.im)
+                    };
+                    let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
+                    if lc.re < 0.0 && lc.norm() < 1.0 && gm.is_none_or(|(mag, _)| lc.norm() > mag) {
+                        gm = Some((lc.norm(), cross));
+                    }
+                }
+                // Gain crossover: |L| − 1 changes sign.
+                let (g0, g1) = (prev_l.norm() - 1.0, l.norm() - 1.0);
+                if (g0 < 0.0) != (g1 < 0.0) {
+                    let cross = if refine {
+                        bisect(w0, w1, |w| exact(w).1.norm() - 1.0, g0)
+                    } else {
+                        interpolate(w0, w1, g0, g1)
+                    };
+                    let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
+                    let margin = principal(lc.arg() + PI);
+                    let deg = margin.to_degrees();
+                    let dm = margin.rem_euclid(2.0 * PI) / cross;
+                    if pm.is_none_or(|(p, _, _)| deg < p) {
+                        pm = Some((deg, cross, dm));
+                    }
+                    delay_margin = Some(delay_margin.map_or(dm, |d: f64| d.min(dm)));
+                }
+                if bandwidth.is_none() && s_started_below && (prev_s < s_target) != (s < s_target) {
+                    bandwidth = Some(if refine {
+                        bisect(w0, w1, |w| (one + exact(w).1).inv().norm() - s_target, prev_s - s_target)
+                    } else {
+                        interpolate(w0, w1, prev_s - s_target, s - s_target)
+                    });
+                }
+            }
+            prev_l = l;
+            prev_s = s;
+        }
+        // z = −1 (ω = π/Δt) is itself a phase crossover when L is real and negative there.
+        let last = prev_l;
+        if last.re < 0.0 && last.im.abs() <= 1e-12 * last.norm() && last.norm() < 1.0 {
+            let w = self.omega[n - 1];
+            if gm.is_none_or(|(mag, _)| last.norm() > mag) {
+                gm = Some((last.norm(), w));
+            }
+        }
+        let stable = if self.on_circle {
+            closed_loop_stable(&self.plant, &c)
+        } else {
+            // The Nyquist criterion on the unit circle, indented outside each pole at z = 1: the
+            // winding of 1 + L equals the plant's poles outside the circle.
+            let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
+            ms.0.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
+        };
+        let peak = |(v, k): (f64, usize), f: &dyn Fn(f64) -> f64| {
+            if !refine || !v.is_finite() {
+                return v;
+            }
+            let lo = self.omega[k.saturating_sub(1)];
+            let hi = self.omega[(k + 1).min(n - 1)];
+            golden_max(lo, hi, f).max(v)
+        };
+        // The peaks are suprema over 0 < ω ≤ π/Δt: the limit ω → 0⁺ counts (T → 1 with integral
+        // action, so Mt ≥ 1; S → 1/(1 + L(1)) without).
+        let (s0, t0, cs0) = if m == 0 {
+            let (ck, l) = (Complex64::new(c.kp, 0.0), Complex64::new(c.kp, 0.0) * self.plant_at(0.0));
+            ((one + l).inv().norm(), (l / (one + l)).norm(), (ck / (one + l)).norm())
+        } else if self.integrators == 0 {
+            (0.0, 1.0, self.plant_at(0.0).inv().norm())
+        } else {
+            (0.0, 1.0, 0.0)
+        };
+        for (peak, v) in [(&mut ms, s0), (&mut mt, t0), (&mut mks, cs0)] {
+            if v > peak.0 {
+                peak.0 = v;
+            }
+        }
+        let s_at = |w: f64| (one + exact(w).1).inv().norm();
+        let t_at = |w: f64| {
+            let l = exact(w).1;
+            (l / (one + l)).norm()
+        };
+        let cs_at = |w: f64| {
+            let (ck, l) = exact(w);
+            (ck / (one + l)).norm()
+        };
+        Margins {
+            stable,
+            ms: peak(ms, &s_at),
+            mt: peak(mt, &t_at),
+            gm: gm.map(|(mag, _)| 1.0 / mag),
+            w180: gm.map(|(_, w)| w),
+            pm: pm.map(|(p, _, _)| p),
+            wc: pm.map(|(_, w, _)| w),
+            delay_margin,
+            mks: peak(mks, &cs_at),
+            bandwidth,
+        }
+    }
+}
+
+/// `x` wrapped to `(−π, π]`.
+fn principal(x: f64) -> f64 {
+    let y = (x + PI).rem_euclid(2.0 * PI) - PI;
+    if y == -PI { PI } else { y }
+}
+
+/// The zero of `f` in `[a, b]` where it changes sign (`fa` its sign at `a`), by bisection to the
+/// last bits.
+fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64, fa: f64) -> f64 {
+    let neg = fa < 0.0;
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m <= a || m >= b {
+            break;
+        }
+        if (f(m) < 0.0) == neg {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// The zero of the line through `(a, fa)`, `(b, fb)`.
+fn interpolate(a: f64, b: f64, fa: f64, fb: f64) -> f64 {
+    if fa == fb { a } else { a + (b - a) * fa / (fa - fb) }
+}
+
+fn lerp(x: Complex64, y: Complex64, a: f64, b: f64, w: f64) -> Complex64 {
+    let t = if b > a { (w - a) / (b - a) } else { 0.0 };
+    x + (y - x) * t
+}
+
+/// The maximum of `f` on `[a, b]` by golden-section search (unimodal there).
+fn golden_max(mut a: f64, mut b: f64, f: &dyn Fn(f64) -> f64) -> f64 {
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+    let (mut fc, mut fd) = (f(c), f(d));
+    let mut best = fc.max(fd).max(f(a)).max(f(b));
+    for _ in 0..80 {
+        if fc > fd {
+            b = d;
+            (d, fd) = (c, fc);
+            c = b - r * (b - a);
+            fc = f(c);
+        } else {
+            a = c;
+            (c, fc) = (d, fd);
+            d = a + r * (b - a);
+            fd = f(d);
+        }
+        best = best.max(fc).max(fd);
+        if b - a <= 1e-15 * b {
+            break;
+        }
+    }
+    best
+}
+
+/// The loop's state matrix: plant states, the delay line, the controller's integral, derivative
+/// and previous error, with the setpoint at zero.
+fn closed_loop_matrix(plant: &DiscretePlant, kp: f64, ki: f64, kd: f64, a: f64) -> Mat<f64> {
+    let (n, d) = (plant.order(), plant.delay_samples());
+    let (ix, iq, ii, id, ie) = (0, n, n + d, n + d + 1, n + d + 2);
+    let dim = n + d + 3;
+    // y = C x + D q₁ (d ≥ 1), e = −y, as a row over the state.
+    let mut e_row = vec![0.0; dim];
+    for j in 0..n {
+        e_row[ix + j] = -plant.c()[j];
+    }
+    if d >= 1 {
+        e_row[iq] -= plant.feedthrough();
+    }
+    // u = (kp + ki + kd) e + I + a D − kd e_prev.
+    let mut u_row: Vec<f64> = e_row.iter().map(|v| (kp + ki + kd) * v).collect();
+    u_row[ii] += 1.0;
+    u_row[id] += a;
+    u_row[ie] -= kd;
+    let mut m = Mat::<f64>::zeros(dim, dim);
+    // x' = A x + B w, w = q₁ (d ≥ 1) or u.
+    for i in 0..n {
+        for j in 0..n {
+            m[(ix + i, ix + j)] = plant.a()[i * n + j];
+        }
+        for j in 0..dim {
+            let w = if d >= 1 { f64::from(u8::from(j == iq)) } else { u_row[j] };
+            m[(ix + i, j)] += plant.b()[i] * w;
+        }
+    }
+    // q' = [q₂ … q_d, u].
+    for k in 0..d {
+        if k + 1 < d {
+            m[(iq + k, iq + k + 1)] = 1.0;
+        } else {
+            for j in 0..dim {
+                m[(iq + k, j)] = u_row[j];
+            }
+        }
+    }
+    // I' = I + ki e; D' = a D + kd (e − e_prev); e_prev' = e.
+    for j in 0..dim {
+        m[(ii, j)] = f64::from(u8::from(j == ii)) + ki * e_row[j];
+        m[(id, j)] = a * f64::from(u8::from(j == id)) + kd * e_row[j] - kd * f64::from(u8::from(j == ie));
+        m[(ie, j)] = e_row[j];
+    }
+    m
+}
+
+/// Whether every pole of the loop is strictly inside the unit circle.
+fn closed_loop_stable(plant: &DiscretePlant, c: &Controller) -> bool {
+    poles_of(plant, c).is_ok_and(|ev| ev.iter().all(|p| p.norm() < 1.0))
+}
+
+/// The eigenvalues of the loop's state matrix; an unused integral state (`Ki = 0`, constant at
+/// zero) is left out.
+fn poles_of(plant: &DiscretePlant, c: &Controller) -> Result<Vec<Complex64>> {
+    let m = closed_loop_matrix(plant, c.kp, c.ki, c.kd, c.a);
+    let ii = plant.order() + plant.delay_samples();
+    let keep: Vec<usize> = (0..m.nrows()).filter(|&i| c.ki != 0.0 || i != ii).collect();
+    let sub = Mat::from_fn(keep.len(), keep.len(), |i, j| m[(keep[i], keep[j])]);
+    sub.eigenvalues().map_err(|_| PlantError::Singular { context: "closed-loop poles" })
+}
+
+/// Closed-loop poles of the loop with `gains` (eigenvalues of its state matrix, `O((n + d)³)`):
+/// the independent check of [`Margins::stable`].
+///
+/// ```
+/// use pid_plant::{closed_loop_poles, paper, Gains, PidOptions};
+/// let lp = paper::closed_loop()?;
+/// let poles = closed_loop_poles(lp.plant(), Gains::new(2.0, 12.0, 4.0)?, &PidOptions::paper())?;
+/// assert!(poles.iter().all(|p| p.norm() < 1.0));
+/// # Ok::<(), pid_plant::PlantError>(())
+/// ```
+pub fn closed_loop_poles(plant: &DiscretePlant, gains: Gains, options: &PidOptions) -> Result<Vec<Complex64>> {
+    poles_of(plant, &Controller::new(gains, options, plant.dt()))
+}
+
+impl<P: Plant> ClosedLoop<P> {
+    /// The loop's margins with `gains` ([`FrequencyResponse::margins`] on the default grid).
+    /// Needs the plant's linear model ([`Plant::linear`]): [`PlantError::NotLinear`] otherwise.
+    pub fn margins(&self, gains: Gains) -> Result<Margins> {
+        Ok(self.frequency_response(DEFAULT_FREQUENCY_POINTS)?.margins(gains, &self.options()))
+    }
+
+    /// The plant's frequency response on `points` frequencies ([`FrequencyResponse::of`]).
+    pub fn frequency_response(&self, points: usize) -> Result<FrequencyResponse> {
+        let plant = self.plant().linear().ok_or(PlantError::NotLinear)?;
+        FrequencyResponse::of(plant, points)
+    }
+}

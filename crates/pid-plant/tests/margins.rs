@@ -1,0 +1,208 @@
+//! The loop's margins against closed forms, a hand-derived discretisation, brute force and the
+//! closed-loop poles.
+
+use core::f64::consts::PI;
+
+use num_complex::Complex64;
+use pid_plant::*;
+use proptest::prelude::*;
+
+fn fopdt_plant(k: f64, tau: f64, theta: f64, dt: f64) -> DiscretePlant {
+    let g = TransferFunction::fopdt(k, tau, theta).unwrap();
+    DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Nearest).unwrap()
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+#[test]
+fn p_control_of_a_first_order_lag_has_its_closed_form_margins() {
+    // P(z) = b/(z − a), a = e^{−Δt/τ}, b = K(1 − a); L = Kp b/(z − a). The phase crossover is
+    // z = −1: GM = (1 + a)/(Kp b). |S|² = |z − a|²/|z − p|², p = a − Kp b, is monotone in cos θ:
+    // Ms is at θ = 0 or π.
+    for (k, tau, dt, kp) in [(2.0, 5.0, 0.5, 1.5), (1.0, 1.0, 0.1, 8.0), (0.5, 3.0, 1.0, 2.0)] {
+        let plant = fopdt_plant(k, tau, 0.0, dt);
+        let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+        let gains = Gains::new(kp, f64::INFINITY, 0.0).unwrap();
+        let m = fr.margins(gains, &PidOptions::default());
+        let a = (-dt / tau).exp();
+        let b = k * (1.0 - a);
+        let p = a - kp * b;
+        assert!(m.stable == (p.abs() < 1.0));
+        let gm = (1.0 + a) / (kp * b);
+        assert!(rel(m.gm.unwrap(), gm) < 1e-12, "{} vs {gm}", m.gm.unwrap());
+        assert!(rel(m.w180.unwrap(), PI / dt) < 1e-15);
+        let ms = ((1.0 + a) / (1.0 + p)).abs().max(((1.0 - a) / (1.0 - p)).abs());
+        assert!(rel(m.ms, ms) < 1e-9, "{} vs {ms}", m.ms);
+        // T = Kp b/(z − p): its peak is at θ = 0 or π too.
+        let mt = (kp * b / (1.0 - p)).abs().max((kp * b / (1.0 + p)).abs());
+        assert!(rel(m.mt, mt) < 1e-9, "{} vs {mt}", m.mt);
+        // C S = Kp S.
+        assert!(rel(m.mks, kp * ms) < 1e-9);
+    }
+}
+
+#[test]
+fn integral_control_of_a_pure_delay_has_its_closed_form_margins() {
+    // P = z^{−d}, C = Ki'/(1 − z⁻¹): |L| = Ki'/(2 sin(θ/2)), arg L = −dθ − π/2 + θ/2, so
+    // θc = 2 asin(Ki'/2), PM = π/2 − (d − 1/2) θc, θ180 = (π/2)/(d − 1/2), GM = 2 sin(θ180/2)/Ki'.
+    // The ideal form needs Kp > 0: Kp = 1e-12 and τI = Kp/Ki' (the plain sum: Ki' = Kp/τI).
+    for (d, ki, dt) in [(4usize, 0.1, 0.5), (1, 0.5, 2.0), (25, 0.01, 0.04)] {
+        let plant = DiscretePlant::from_matrices(vec![], vec![], vec![], 1.0, d, dt).unwrap();
+        let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+        let kp = 1e-12;
+        let m = fr.margins(Gains::new(kp, kp / ki, 0.0).unwrap(), &PidOptions::paper());
+        let thc = 2.0 * (ki / 2.0f64).asin();
+        let th180 = (PI / 2.0) / (d as f64 - 0.5);
+        assert!(rel(m.wc.unwrap(), thc / dt) < 1e-9, "d = {d}");
+        assert!(rel(m.pm.unwrap(), (PI / 2.0 - (d as f64 - 0.5) * thc).to_degrees()) < 1e-9);
+        assert!(rel(m.delay_margin.unwrap(), (PI / 2.0 - (d as f64 - 0.5) * thc) / (thc / dt)) < 1e-9);
+        assert!(rel(m.w180.unwrap(), th180 / dt) < 1e-9);
+        assert!(rel(m.gm.unwrap(), 2.0 * (th180 / 2.0).sin() / ki) < 1e-9);
+        assert!(m.stable);
+    }
+}
+/// `P(z)` of `K e^{−θs}/(τs + 1)` under ZOH, derived by hand: `K(1 − a) z^{−1−d}/(1 − a z^{−1})`.
+fn fopdt_by_hand(k: f64, tau: f64, d: usize, dt: f64, th: f64) -> Complex64 {
+    let a = (-dt / tau).exp();
+    let zinv = Complex64::from_polar(1.0, -th);
+    k * (1.0 - a) * zinv.powu(1 + d as u32) / (1.0 - a * zinv)
+}
+
+#[test]
+fn margins_match_a_hand_derived_discretisation_for_every_linear_option() {
+    let (k, tau, d, dt) = (1.7, 6.0, 7usize, 0.25);
+    let plant = fopdt_plant(k, tau, d as f64 * dt, dt);
+    let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+    let gains = Gains::new(1.9, 5.5, 0.9).unwrap();
+    for options in [
+        PidOptions::default(),
+        PidOptions::paper(),
+        PidOptions { derivative_filter: Some(0.09), ..PidOptions::default() },
+        PidOptions { derivative_on: DerivativeOn::Measurement, derivative_filter: Some(0.3), ..PidOptions::default() },
+    ] {
+        let m = fr.margins(gains, &options);
+        // The controller by hand: Kp + Ki'/(1 − z⁻¹) + Kd'(1 − z⁻¹)/(1 − a z⁻¹).
+        let ki = gains.ki() * if options.integral == IntegralSum::Rectangle { dt } else { 1.0 };
+        let a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
+        let kd = (1.0 - a) * gains.kd() / dt;
+        let l = |th: f64| {
+            let zinv = Complex64::from_polar(1.0, -th);
+            let c = gains.kp() + ki / (1.0 - zinv) + kd * (1.0 - zinv) / (1.0 - a * zinv);
+            c * fopdt_by_hand(k, tau, d, dt, th)
+        };
+        let n = 1_000_000;
+        let (mut ms, mut mt) = (0.0f64, 0.0f64);
+        for i in 1..=n {
+            let li = l(PI * i as f64 / n as f64);
+            ms = ms.max((1.0 + li).inv().norm());
+            mt = mt.max((li / (1.0 + li)).norm());
+        }
+        assert!(rel(m.ms, ms) < 1e-6, "{options:?}: {} vs {ms}", m.ms);
+        assert!(rel(m.mt, mt) < 1e-6, "{options:?}: {} vs {mt}", m.mt);
+        let lc = l(m.wc.unwrap() * dt);
+        assert!((lc.norm() - 1.0).abs() < 1e-9, "{options:?}");
+        assert!((m.pm.unwrap() - (lc.arg() + PI).to_degrees()).abs() < 1e-6);
+        let l180 = l(m.w180.unwrap() * dt);
+        assert!(l180.im.abs() < 1e-9 * l180.norm() && l180.re < 0.0);
+        assert!(rel(m.gm.unwrap(), 1.0 / l180.norm()) < 1e-9);
+        // Derivative on the measurement closes the same loop.
+        let flipped = PidOptions {
+            derivative_on: match options.derivative_on {
+                DerivativeOn::Error => DerivativeOn::Measurement,
+                DerivativeOn::Measurement => DerivativeOn::Error,
+            },
+            ..options
+        };
+        assert_eq!(fr.margins(gains, &flipped), m);
+    }
+}
+
+#[test]
+fn a_plant_without_a_linear_model_has_no_margins() {
+    let lp = paper::closed_loop().unwrap();
+    let hidden = ClosedLoop::new(
+        batch::OneByOne(lp.plant().clone()),
+        lp.actuator(),
+        lp.options(),
+        lp.setpoint().clone(),
+        lp.horizon(),
+    )
+    .unwrap();
+    assert!(matches!(hidden.margins(Gains::new(1.0, 10.0, 1.0).unwrap()), Err(PlantError::NotLinear)));
+    assert!(matches!(
+        FrequencyResponse::of(lp.plant(), 3),
+        Err(PlantError::InvalidParameter { name: "frequency points", .. })
+    ));
+    assert!(matches!(FrequencyResponse::of(lp.plant(), usize::MAX), Err(PlantError::TooLarge { .. })));
+}
+
+fn sopdt(k: f64, t1: f64, t2: f64, theta: f64, dt: f64) -> DiscretePlant {
+    let g = TransferFunction::new(&[k], &[t1 * t2, t1 + t2, 1.0]).unwrap().with_dead_time(theta).unwrap();
+    DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Nearest).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// The Nyquist count agrees with the closed-loop poles, stable or not.
+    #[test]
+    fn stability_agrees_with_the_closed_loop_poles(
+        k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.0f64..1.0, theta in 0.0f64..5.0,
+        kp in 0.0f64..20.0, ti in 0.3f64..50.0, td in 0.0f64..5.0, filter in prop::option::of(0.01f64..1.0),
+        unstable in any::<bool>(),
+    ) {
+        let dt = (t1 / 20.0).min(0.5);
+        let plant = if unstable {
+            // An unstable pole: K/((t1 s − 1)(t2 s + 1)).
+            let g = TransferFunction::new(&[k], &[t1 * r * t1, t1 * r - t1, -1.0]).unwrap().with_dead_time(theta / 4.0).unwrap();
+            DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Nearest).unwrap()
+        } else {
+            sopdt(k, t1, r * t1, theta, dt)
+        };
+        prop_assume!(plant.delay_samples() < 120);
+        let gains = Gains::new(kp, ti, td).unwrap();
+        let options = PidOptions { derivative_filter: filter, ..PidOptions::default() };
+        let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+        let m = fr.margins(gains, &options);
+        let poles = closed_loop_poles(&plant, gains, &options).unwrap();
+        let radius = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        // Loops within 1e-6 of the circle are marginal for both: skip them.
+        prop_assume!((radius - 1.0).abs() > 1e-6);
+        prop_assert_eq!(m.stable, radius < 1.0, "radius {}", radius);
+    }
+
+    /// S + T = 1 at every frequency, and the margins do not move when the grid is finer.
+    #[test]
+    fn s_plus_t_is_one_and_the_margins_are_the_grids_limit(
+        k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.0f64..1.0, theta in 0.05f64..5.0,
+        kp_frac in 0.1f64..0.9, ti in 0.5f64..40.0, td in 0.0f64..3.0,
+    ) {
+        let dt = (t1 / 20.0).min(0.5);
+        let plant = sopdt(k, t1, r * t1, theta, dt);
+        let coarse = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+        let options = PidOptions { derivative_filter: Some(td.max(dt) / 10.0), ..PidOptions::default() };
+        // A gain below the P controller's ultimate gain keeps most loops stable.
+        let g1 = Gains::new(1.0, ti, td).unwrap();
+        let ku = coarse.margins(g1, &options).gm.unwrap_or(10.0);
+        let gains = Gains::new(kp_frac * ku, ti, td).unwrap();
+        for p in coarse.loop_response(gains, &options) {
+            let one = p.s() + p.t();
+            prop_assert!((one - Complex64::new(1.0, 0.0)).norm() < 1e-9 * (1.0 + p.l.norm()));
+        }
+        let fine = FrequencyResponse::of(&plant, 4 * DEFAULT_FREQUENCY_POINTS + 1).unwrap();
+        let (a, b) = (coarse.margins(gains, &options), fine.margins(gains, &options));
+        prop_assert_eq!(a.stable, b.stable);
+        prop_assert!(rel(a.ms, b.ms) < 1e-7, "{} {}", a.ms, b.ms);
+        prop_assert!(rel(a.mt, b.mt) < 1e-7);
+        prop_assert!(rel(a.mks, b.mks) < 1e-7);
+        for (x, y) in [(a.gm, b.gm), (a.pm, b.pm), (a.wc, b.wc), (a.w180, b.w180)] {
+            match (x, y) {
+                (Some(x), Some(y)) => prop_assert!(rel(x, y) < 1e-7, "{} {}", x, y),
+                (None, None) => {}
+                other => prop_assert!(false, "{:?}", other),
+            }
+        }
+    }
+}
