@@ -84,6 +84,19 @@ pub enum TuneError {
         /// What went wrong and what to change.
         reason: &'static str,
     },
+    /// No point of the searched grid gives a stable loop that meets the robustness spec.
+    #[error(
+        "no gains on the {points}-point grid meet the spec ({spec}); the least violation was {least_violation:.3} (relative): loosen the spec or widen the box"
+    )]
+    SpecInfeasible {
+        /// The spec, in words.
+        spec: String,
+        /// Grid points tried.
+        points: usize,
+        /// The smallest relative violation among the points whose margins were computed (`+∞`
+        /// if every one was unstable).
+        least_violation: f64,
+    },
 }
 
 /// Shorthand for `Result<T, TuneError>`.

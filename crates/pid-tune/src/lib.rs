@@ -6,6 +6,10 @@
 //! * [`tuning`] — SIMC, IMC, AMIGO, Ziegler–Nichols and Cohen–Coon on half-rule models.
 //! * [`find_optimum`] — the ISE-optimal gains in a box: dense grid (rayon, bit-identical at any
 //!   thread count, through `pid_plant`'s SIMD batch) and a bounded [`nelder_mead`] polish.
+//! * [`find_constrained_optimum`] — the best gains for an [`Objective`] (setpoint ISE or IAE, load
+//!   IAE, both) under a robustness [`Spec`] (`Ms`, `Mt`, gain and phase margins, `Mks`, on the
+//!   loop's exact margins, `pid_plant::Margins`); [`tradeoff`], the curve of its objective over
+//!   the `Ms` bound.
 //! * [`identify`] — FOPDT, SOPDT and integrating models fitted to a recorded bump test
 //!   ([`Experiments::bump_test`] records one on a loop's plant).
 //! * [`relay`] — relay-feedback autotuning: the experiment ([`Experiments::relay_test`]), the
@@ -46,6 +50,7 @@ pub mod family;
 pub mod identify;
 mod optimum;
 pub mod relay;
+mod robust;
 pub mod tuning;
 
 pub use autotune::{Autotune, AutotuneOptions, Experiment, Start, autotune, best_of, search_loop};
@@ -54,4 +59,8 @@ pub use experiments::Experiments;
 pub use optimum::{
     Grid, MAX_GRID_POINTS, MAX_NELDER_MEAD_DIM, NelderMeadOptions, NelderMeadResult, Optimum, OptimumSearch,
     find_optimum, nelder_mead,
+};
+pub use robust::{
+    ConstrainedOptimum, ConstrainedSearch, Evaluator, Objective, Spec, TradeoffPoint, find_constrained_optimum,
+    tradeoff,
 };

@@ -321,7 +321,7 @@ pub struct Optimum {
 
 /// Grid points along one axis, or `None` if there would be more than `MAX_GRID_POINTS`.
 /// (`lo ≤ hi` and `step > 0` are finite, so `n` is a finite number ≥ 0 or `+∞` before the cast.)
-fn grid_axis(lo: f64, hi: f64, step: f64) -> Option<usize> {
+pub(crate) fn grid_axis(lo: f64, hi: f64, step: f64) -> Option<usize> {
     let n = ((hi - lo) / step + 1e-9).floor();
     (n < MAX_GRID_POINTS as f64).then(|| n as usize + 1)
 }
