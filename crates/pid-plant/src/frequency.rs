@@ -325,6 +325,9 @@ impl FrequencyResponse {
             (ck, ck * self.plant_at(w))
         };
         let (mut ms, mut mt, mut mks) = ((0.0, 0), (0.0, 0), (0.0, 0));
+        // |S|, |T|, |C S| on the grid, kept to refine each of their local maxima (a coarse grid
+        // can rank two resonances the wrong way round).
+        let mut curves: [Vec<f64>; 3] = core::array::from_fn(|_| Vec::with_capacity(if refine { n } else { 0 }));
         let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
         let mut winding = 0.0;
         let mut start_angle = 0.0;
@@ -342,6 +345,11 @@ impl FrequencyResponse {
             for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
                 if v > peak.0 || v.is_nan() {
                     *peak = (v, k);
+                }
+            }
+            if refine {
+                for (curve, v) in curves.iter_mut().zip([s, t, cs]) {
+                    curve.push(v);
                 }
             }
             if k == 0 {
@@ -413,13 +421,24 @@ impl FrequencyResponse {
             let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
             ms.0.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
         };
-        let peak = |(v, k): (f64, usize), f: &dyn Fn(f64) -> f64| {
+        let peak = |(v, _): (f64, usize), curve: &[f64], f: &dyn Fn(f64) -> f64| {
             if !refine || !v.is_finite() {
                 return v;
             }
-            let lo = self.omega[k.saturating_sub(1)];
-            let hi = self.omega[(k + 1).min(n - 1)];
-            golden_max(lo, hi, f).max(v)
+            // Every local maximum of the grid at least half its largest, refined between its
+            // neighbours.
+            let mut best = v;
+            for k in 0..n {
+                let here = curve[k];
+                let left = if k > 0 { curve[k - 1] } else { f64::NEG_INFINITY };
+                let right = if k + 1 < n { curve[k + 1] } else { f64::NEG_INFINITY };
+                if here >= left && here >= right && here >= 0.5 * v {
+                    let lo = self.omega[k.saturating_sub(1)];
+                    let hi = self.omega[(k + 1).min(n - 1)];
+                    best = best.max(golden_max(lo, hi, f));
+                }
+            }
+            best
         };
         // The peaks are suprema over 0 < ω ≤ π/Δt: the limit ω → 0⁺ counts (T → 1 with integral
         // action, so Mt ≥ 1; S → 1/(1 + L(1)) without).
@@ -447,14 +466,14 @@ impl FrequencyResponse {
         };
         Margins {
             stable,
-            ms: peak(ms, &s_at),
-            mt: peak(mt, &t_at),
+            ms: peak(ms, &curves[0], &s_at),
+            mt: peak(mt, &curves[1], &t_at),
             gm: gm.map(|(mag, _)| 1.0 / mag),
             w180: gm.map(|(_, w)| w),
             pm: pm.map(|(p, _, _)| p),
             wc: pm.map(|(_, w, _)| w),
             delay_margin,
-            mks: peak(mks, &cs_at),
+            mks: peak(mks, &curves[2], &cs_at),
             bandwidth,
         }
     }

@@ -341,6 +341,19 @@ impl Spec {
         (worst.max(-1.0), active)
     }
 
+    /// The largest relative violation of the peak bounds (`Ms`, `Mt`, `Mks`) alone; `≤ 0` when
+    /// none is violated. The grid's peaks are lower bounds of the true ones, so a positive value
+    /// from any grid is a true violation.
+    pub fn peak_violation(&self, m: &Margins) -> f64 {
+        let mut worst = f64::NEG_INFINITY;
+        for (b, v) in [(self.ms, m.ms), (self.mt, m.mt), (self.mks, m.mks)] {
+            if let Some(b) = b {
+                worst = worst.max(v / b - 1.0);
+            }
+        }
+        worst
+    }
+
     /// Whether `m` meets the spec (stable, and every bound).
     pub fn satisfied_by(&self, m: &Margins) -> bool {
         self.check(m, 0.0).0 <= 0.0
@@ -368,6 +381,9 @@ impl fmt::Display for Spec {
         if parts.is_empty() { f.write_str("stable") } else { f.write_str(&parts.join(", ")) }
     }
 }
+
+/// Frequencies of the coarse grid that screens candidates before their margins are refined.
+const SCREEN_POINTS: usize = 200;
 
 /// How [`find_constrained_optimum`] searches: the grid, the polish, the frequency grid.
 ///
@@ -428,13 +444,16 @@ pub struct ConstrainedOptimum {
     pub grid_points: usize,
     /// Objective runs (grid and polish).
     pub evaluations: usize,
-    /// Margin evaluations (the candidates that beat the best feasible point before them).
+    /// Refined margin evaluations (the candidates that beat the best feasible point before them
+    /// and pass the coarse screen, and the polish's).
     pub margin_evaluations: usize,
 }
 
 /// The best gains of `lp` in `bounds` for `search.objective` under `search.spec`: every grid
 /// point in parallel (rayon; bit-identical at any thread count), the margins computed only for
-/// a point that beats the best feasible one before it in its plane, then a Nelder–Mead polish
+/// a point that beats the best feasible one before it in its plane (and first on a coarse
+/// 200-point grid, whose peaks, lower bounds of the true ones, reject most infeasible points
+/// exactly), then a Nelder–Mead polish
 /// that treats an infeasible point as `+∞`. Needs the plant's linear model for the margins
 /// ([`pid_plant::PlantError::NotLinear`] otherwise).
 ///
@@ -458,6 +477,7 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
 ) -> Result<ConstrainedOptimum> {
     search.objective.validate()?;
     let fr = lp.frequency_response(search.frequency_points)?;
+    let screen = lp.frequency_response(SCREEN_POINTS.min(search.frequency_points))?;
     let step = search.grid.steps(bounds)?;
     let (lo, hi) = (bounds.low(), bounds.high());
     let too_many = |value: f64| TuneError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
@@ -486,6 +506,14 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
                         let Ok(g) = bounds.gains([at(0, a), at(1, b), at(2, c)]) else { continue };
                         let v = ev.bounded(g, best.0);
                         if v >= best.0 || v.is_nan() {
+                            continue;
+                        }
+                        // The coarse grid's peaks are lower bounds of the true ones: a point
+                        // whose coarse peak already breaks a bound is out, without refining.
+                        let rough = screen.grid_margins(g, &options);
+                        let over = spec.peak_violation(&rough);
+                        if over > 0.0 {
+                            least = least.min(over);
                             continue;
                         }
                         checks += 1;
