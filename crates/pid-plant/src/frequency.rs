@@ -48,7 +48,7 @@ const DECADES: f64 = 5.0;
 /// Frequencies are in rad/s, the phase margin in degrees, the delay margin in seconds. A margin
 /// that does not exist (no phase crossover: no gain margin) is `None`, serialised as `null`.
 /// The peaks are over `0 < ω ≤ π/Δt`, refined beyond the grid to the peak itself (a
-/// golden-section search between the grid points beside the largest one).
+/// golden-section search about each local maximum of the grid at least half the largest).
 ///
 /// ```
 /// use pid_plant::{paper, Gains};
