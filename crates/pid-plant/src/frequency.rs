@@ -324,10 +324,9 @@ impl FrequencyResponse {
             let ck = c.at(Complex64::from_polar(1.0, -w * self.dt()));
             (ck, ck * self.plant_at(w))
         };
-        let (mut ms, mut mt, mut mks) = ((0.0, 0), (0.0, 0), (0.0, 0));
-        // |S|, |T|, |C S| on the grid, kept to refine each of their local maxima (a coarse grid
-        // can rank two resonances the wrong way round).
-        let mut curves: [Vec<f64>; 3] = core::array::from_fn(|_| Vec::with_capacity(if refine { n } else { 0 }));
+        // |S|, |T|, |C S|: their largest grid values and their largest local maxima, to refine
+        // each (a grid can rank two resonances the wrong way round).
+        let (mut ms, mut mt, mut mks) = (Peak::new(), Peak::new(), Peak::new());
         let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
         let mut winding = 0.0;
         let mut start_angle = 0.0;
@@ -343,14 +342,7 @@ impl FrequencyResponse {
             let f = one + l;
             let (s, t, cs) = (f.inv().norm(), (l / f).norm(), (ck / f).norm());
             for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
-                if v > peak.0 || v.is_nan() {
-                    *peak = (v, k);
-                }
-            }
-            if refine {
-                for (curve, v) in curves.iter_mut().zip([s, t, cs]) {
-                    curve.push(v);
-                }
+                peak.push(k, v);
             }
             if k == 0 {
                 // The phase of 1 + L as ω → 0⁺ is that of K/(jω)^m for the m poles of L at z = 1
@@ -419,20 +411,19 @@ impl FrequencyResponse {
             // The Nyquist criterion on the unit circle, indented outside each pole at z = 1: the
             // winding of 1 + L equals the plant's poles outside the circle.
             let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
-            ms.0.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
+            ms.max.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
         };
-        let peak = |(v, _): (f64, usize), curve: &[f64], f: &dyn Fn(f64) -> f64| {
+        let peak = |mut p: Peak, f: &dyn Fn(f64) -> f64| {
+            p.finish(n - 1);
+            let v = p.max;
             if !refine || !v.is_finite() {
                 return v;
             }
-            // Every local maximum of the grid at least half its largest, refined between its
+            // Each local maximum of the grid at least half its largest, refined between its
             // neighbours.
             let mut best = v;
-            for k in 0..n {
-                let here = curve[k];
-                let left = if k > 0 { curve[k - 1] } else { f64::NEG_INFINITY };
-                let right = if k + 1 < n { curve[k + 1] } else { f64::NEG_INFINITY };
-                if here >= left && here >= right && here >= 0.5 * v {
+            for &(here, k) in &p.local {
+                if here >= 0.5 * v {
                     let lo = self.omega[k.saturating_sub(1)];
                     let hi = self.omega[(k + 1).min(n - 1)];
                     best = best.max(golden_max(lo, hi, f));
@@ -451,8 +442,8 @@ impl FrequencyResponse {
             (0.0, 1.0, 0.0)
         };
         for (peak, v) in [(&mut ms, s0), (&mut mt, t0), (&mut mks, cs0)] {
-            if v > peak.0 {
-                peak.0 = v;
+            if v > peak.max {
+                peak.max = v;
             }
         }
         let s_at = |w: f64| (one + exact(w).1).inv().norm();
@@ -466,15 +457,61 @@ impl FrequencyResponse {
         };
         Margins {
             stable,
-            ms: peak(ms, &curves[0], &s_at),
-            mt: peak(mt, &curves[1], &t_at),
+            ms: peak(ms, &s_at),
+            mt: peak(mt, &t_at),
             gm: gm.map(|(mag, _)| 1.0 / mag),
             w180: gm.map(|(_, w)| w),
             pm: pm.map(|(p, _, _)| p),
             wc: pm.map(|(_, w, _)| w),
             delay_margin,
-            mks: peak(mks, &curves[2], &cs_at),
+            mks: peak(mks, &cs_at),
             bandwidth,
+        }
+    }
+}
+
+/// The local maxima of a curve sampled on the grid that are refined beyond it: its largest few.
+const LOCAL_PEAKS: usize = 8;
+
+/// A curve's largest grid value and its [`LOCAL_PEAKS`] largest local maxima (a point no lower
+/// than its neighbours), tracked one grid point at a time without allocating.
+#[derive(Debug, Clone, Copy)]
+struct Peak {
+    /// The largest value (NaN once a NaN is seen).
+    max: f64,
+    /// `(value, grid index)`; unused slots hold `−∞`.
+    local: [(f64, usize); LOCAL_PEAKS],
+    /// The two values before the current point.
+    prev: [f64; 2],
+}
+
+impl Peak {
+    fn new() -> Self {
+        Self { max: 0.0, local: [(f64::NEG_INFINITY, 0); LOCAL_PEAKS], prev: [f64::NEG_INFINITY; 2] }
+    }
+
+    /// The value at grid point `k` (called for `k = 0, 1, …` in order).
+    fn push(&mut self, k: usize, v: f64) {
+        if v > self.max || v.is_nan() {
+            self.max = v;
+        }
+        if k >= 1 && self.prev[1] >= self.prev[0] && self.prev[1] >= v {
+            self.keep(self.prev[1], k - 1);
+        }
+        self.prev = [self.prev[1], v];
+    }
+
+    /// After the last grid point, `last`: it is a local maximum if no lower than the one before.
+    fn finish(&mut self, last: usize) {
+        if self.prev[1] >= self.prev[0] {
+            self.keep(self.prev[1], last);
+        }
+    }
+
+    fn keep(&mut self, v: f64, k: usize) {
+        let smallest = (0..LOCAL_PEAKS).min_by(|&a, &b| self.local[a].0.total_cmp(&self.local[b].0)).unwrap_or(0);
+        if v > self.local[smallest].0 {
+            self.local[smallest] = (v, k);
         }
     }
 }

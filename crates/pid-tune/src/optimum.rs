@@ -319,9 +319,44 @@ pub struct Optimum {
     pub evaluations: usize,
 }
 
+/// A grid laid over a box: its steps, its points along each axis and in all (at most
+/// [`MAX_GRID_POINTS`]), and the point of each index (`(a · dims₁ + b) · dims₂ + c`).
+pub(crate) struct Layout {
+    lo: [f64; 3],
+    pub(crate) step: [f64; 3],
+    pub(crate) dims: [usize; 3],
+    pub(crate) points: usize,
+}
+
+impl Layout {
+    pub(crate) fn new(grid: &Grid, bounds: &GainBox) -> Result<Self> {
+        let step = grid.steps(bounds)?;
+        let (lo, hi) = (bounds.low(), bounds.high());
+        let too_many = |value: f64| TuneError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
+        let mut dims = [0usize; 3];
+        for i in 0..3 {
+            dims[i] = grid_axis(lo[i], hi[i], step[i]).ok_or_else(|| too_many((hi[i] - lo[i]) / step[i]))?;
+        }
+        let points = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).filter(|&n| n <= MAX_GRID_POINTS);
+        let points = points.ok_or_else(|| too_many(dims.iter().map(|&d| d as f64).product()))?;
+        Ok(Self { lo, step, dims, points })
+    }
+
+    /// The `k`-th grid value along axis `i`.
+    pub(crate) fn coord(&self, i: usize, k: usize) -> f64 {
+        self.lo[i] + k as f64 * self.step[i]
+    }
+
+    /// The point of a flat index.
+    pub(crate) fn point(&self, idx: usize) -> [f64; 3] {
+        let d = self.dims;
+        [self.coord(0, idx / (d[1] * d[2])), self.coord(1, (idx / d[2]) % d[1]), self.coord(2, idx % d[2])]
+    }
+}
+
 /// Grid points along one axis, or `None` if there would be more than `MAX_GRID_POINTS`.
 /// (`lo ≤ hi` and `step > 0` are finite, so `n` is a finite number ≥ 0 or `+∞` before the cast.)
-pub(crate) fn grid_axis(lo: f64, hi: f64, step: f64) -> Option<usize> {
+fn grid_axis(lo: f64, hi: f64, step: f64) -> Option<usize> {
     let n = ((hi - lo) / step + 1e-9).floor();
     (n < MAX_GRID_POINTS as f64).then(|| n as usize + 1)
 }
@@ -336,12 +371,12 @@ const COARSE_STRIDE: usize = 4;
 fn scan<P: Plant + Clone + Send + Sync>(
     lp: &ClosedLoop<P>,
     bounds: &GainBox,
-    (step, dims): ([f64; 3], [usize; 3]),
+    layout: &Layout,
     stride: usize,
     bound: f64,
 ) -> (f64, usize) {
-    let lo = bounds.low();
-    let at = |i: usize, k: usize| lo[i] + k as f64 * step[i];
+    let dims = layout.dims;
+    let at = |i: usize, k: usize| layout.coord(i, k);
     (0..dims[0].div_ceil(stride))
         .into_par_iter()
         .map_init(
@@ -411,32 +446,25 @@ pub fn find_optimum<P: Plant + Clone + Send + Sync>(
     bounds: &GainBox,
     search: &OptimumSearch,
 ) -> Result<Optimum> {
-    let step = search.grid.steps(bounds)?;
+    let layout = Layout::new(&search.grid, bounds)?;
+    let (step, dims, grid_points) = (layout.step, layout.dims, layout.points);
     let (lo, hi) = (bounds.low(), bounds.high());
-    let too_many = |value: f64| TuneError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
-    let mut dims = [0usize; 3];
-    for i in 0..3 {
-        dims[i] = grid_axis(lo[i], hi[i], step[i]).ok_or_else(|| too_many((hi[i] - lo[i]) / step[i]))?;
-    }
-    let grid_points = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).filter(|&n| n <= MAX_GRID_POINTS);
-    let grid_points = grid_points.ok_or_else(|| too_many(dims.iter().map(|&d| d as f64).product()))?;
-    let at = |i: usize, k: usize| lo[i] + k as f64 * step[i];
     let k = lp.horizon();
     // A first pass over every fourth point along each axis (about 1/64 of the grid) finds an ISE
     // that the whole grid's best cannot exceed; with it as the bound from the first run on, the
     // full pass prunes most runs early instead of only once its own planes have found good points.
-    let coarse = scan(lp, bounds, (step, dims), COARSE_STRIDE, f64::INFINITY);
-    let mut best = scan(lp, bounds, (step, dims), 1, coarse.0);
+    let coarse = scan(lp, bounds, &layout, COARSE_STRIDE, f64::INFINITY);
+    let mut best = scan(lp, bounds, &layout, 1, coarse.0);
     if best.1 == usize::MAX && coarse.1 != usize::MAX {
         // Only a plant whose runs differ from one run to the next (a noisy sensor) gets here: the
         // first pass's draw was below every draw of the whole grid. Search it again unbounded.
-        best = scan(lp, bounds, (step, dims), 1, f64::INFINITY);
+        best = scan(lp, bounds, &layout, 1, f64::INFINITY);
     }
     let (grid_ise, idx) = best;
     if idx == usize::MAX {
         return Err(TuneError::NoStableGains { points: grid_points });
     }
-    let grid_point = [at(0, idx / (dims[1] * dims[2])), at(1, (idx / dims[2]) % dims[1]), at(2, idx % dims[2])];
+    let grid_point = layout.point(idx);
     let grid_gains = bounds.gains(grid_point)?;
     let mut result = Optimum {
         gains: grid_gains,

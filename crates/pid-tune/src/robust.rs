@@ -13,9 +13,8 @@ use pid_plant::{
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::MAX_GRID_POINTS;
 use crate::error::{Result, TuneError};
-use crate::optimum::{Grid, NelderMeadOptions, grid_axis, nelder_mead};
+use crate::optimum::{Grid, Layout, NelderMeadOptions, nelder_mead};
 
 /// What a tuning minimises. Each is an integral over the loop's horizon in its own time units.
 ///
@@ -143,20 +142,21 @@ impl<P: Plant> Evaluator<P> {
     /// stops its run early there; the others run to the end).
     pub fn bounded(&mut self, gains: Gains, bound: f64) -> f64 {
         let dt = self.setpoint.dt();
-        let iae = |lp: &mut ClosedLoop<P>, traj: &mut Trajectory| match lp.simulate(gains, traj) {
-            Ok(_) => traj.e.iter().map(|e| e.abs()).sum::<f64>() * dt,
-            Err(_) => f64::INFINITY,
+        // The load loop exists for the objectives that have a load (`Objective::evaluator`).
+        let iae = |lp: Option<&mut ClosedLoop<P>>, traj: &mut Trajectory| match lp.map(|lp| lp.simulate(gains, traj)) {
+            Some(Ok(_)) => traj.e.iter().map(|e| e.abs()).sum::<f64>() * dt,
+            _ => f64::INFINITY,
         };
         let v = match self.objective {
             Objective::Ise => match self.setpoint.simulate_bounded(gains, &mut self.traj, bound / dt) {
                 Ok(Some(ise)) => ise * dt,
                 _ => f64::INFINITY,
             },
-            Objective::Iae => iae(&mut self.setpoint, &mut self.traj),
-            Objective::Load { .. } => iae(self.load.as_mut().expect("a load loop"), &mut self.traj),
+            Objective::Iae => iae(Some(&mut self.setpoint), &mut self.traj),
+            Objective::Load { .. } => iae(self.load.as_mut(), &mut self.traj),
             Objective::Both { .. } => {
-                let a = iae(&mut self.setpoint, &mut self.traj);
-                if a > bound { a } else { a + iae(self.load.as_mut().expect("a load loop"), &mut self.traj) }
+                let a = iae(Some(&mut self.setpoint), &mut self.traj);
+                if a > bound { a } else { a + iae(self.load.as_mut(), &mut self.traj) }
             }
         };
         if v.is_nan() || v > bound { f64::INFINITY } else { v }
@@ -306,57 +306,59 @@ impl Spec {
         *self == Self::none()
     }
 
-    /// The largest relative violation of the spec by `m` (`≤ 0` when it is met; `+∞` for an
-    /// unstable loop), and the names of the bounds within `tol` (relative) of being violated or
-    /// violated: the active constraints.
-    pub fn check(&self, m: &Margins, tol: f64) -> (f64, Vec<&'static str>) {
-        if !m.stable {
-            return (f64::INFINITY, vec!["stability"]);
-        }
-        let mut worst = f64::NEG_INFINITY;
-        let mut active = Vec::new();
-        let mut see = |name: &'static str, v: f64| {
-            worst = worst.max(v);
-            if v >= -tol {
-                active.push(name);
-            }
+    /// Each bound of the spec with its relative violation by `m` (`≤ 0` when met), peaks first:
+    /// `(name, violation, is a peak bound)`.
+    fn violations(&self, m: &Margins) -> impl Iterator<Item = (&'static str, f64, bool)> {
+        let peak = |name, bound: Option<f64>, v: f64| bound.map(|b| (name, v / b - 1.0, true));
+        // No phase crossover: an infinite gain margin. No gain crossover of a stable loop: |L| < 1
+        // everywhere, an infinite phase margin.
+        let floor = |name, bound: Option<f64>, v: Option<f64>| {
+            bound.map(|b| (name, v.map_or(f64::NEG_INFINITY, |v| 1.0 - v / b), false))
         };
-        if let Some(b) = self.ms {
-            see("ms", m.ms / b - 1.0);
+        [
+            peak("ms", self.ms, m.ms),
+            peak("mt", self.mt, m.mt),
+            peak("mks", self.mks, m.mks),
+            floor("gm", self.gm, m.gm),
+            floor("pm", self.pm, m.pm),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// The largest relative violation of the spec by `m`: `≤ 0` when it is met (`−1` at the
+    /// least), `+∞` for an unstable loop.
+    pub fn violation(&self, m: &Margins) -> f64 {
+        if !m.stable {
+            return f64::INFINITY;
         }
-        if let Some(b) = self.mt {
-            see("mt", m.mt / b - 1.0);
+        self.violations(m).fold(-1.0, |w, (_, v, _)| w.max(v))
+    }
+
+    /// The bounds within `tol` (relative) of being violated, or violated: the active
+    /// constraints (`["stability"]` for an unstable loop).
+    pub fn active(&self, m: &Margins, tol: f64) -> Vec<&'static str> {
+        if !m.stable {
+            return vec!["stability"];
         }
-        if let Some(b) = self.mks {
-            see("mks", m.mks / b - 1.0);
-        }
-        // No phase crossover: an infinite gain margin.
-        if let Some(b) = self.gm {
-            see("gm", m.gm.map_or(f64::NEG_INFINITY, |g| 1.0 - g / b));
-        }
-        // No gain crossover of a stable loop: |L| < 1 everywhere, an infinite phase margin.
-        if let Some(b) = self.pm {
-            see("pm", m.pm.map_or(f64::NEG_INFINITY, |p| 1.0 - p / b));
-        }
-        (worst.max(-1.0), active)
+        self.violations(m).filter(|&(_, v, _)| v >= -tol).map(|(name, _, _)| name).collect()
+    }
+
+    /// [`Spec::violation`] and [`Spec::active`] together.
+    pub fn check(&self, m: &Margins, tol: f64) -> (f64, Vec<&'static str>) {
+        (self.violation(m), self.active(m, tol))
     }
 
     /// The largest relative violation of the peak bounds (`Ms`, `Mt`, `Mks`) alone; `≤ 0` when
     /// none is violated. The grid's peaks are lower bounds of the true ones, so a positive value
     /// from any grid is a true violation.
     pub fn peak_violation(&self, m: &Margins) -> f64 {
-        let mut worst = f64::NEG_INFINITY;
-        for (b, v) in [(self.ms, m.ms), (self.mt, m.mt), (self.mks, m.mks)] {
-            if let Some(b) = b {
-                worst = worst.max(v / b - 1.0);
-            }
-        }
-        worst
+        self.violations(m).filter(|&(_, _, peak)| peak).fold(f64::NEG_INFINITY, |w, (_, v, _)| w.max(v))
     }
 
     /// Whether `m` meets the spec (stable, and every bound).
     pub fn satisfied_by(&self, m: &Margins) -> bool {
-        self.check(m, 0.0).0 <= 0.0
+        self.violation(m) <= 0.0
     }
 }
 
@@ -478,16 +480,10 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
     search.objective.validate()?;
     let fr = lp.frequency_response(search.frequency_points)?;
     let screen = lp.frequency_response(SCREEN_POINTS.min(search.frequency_points))?;
-    let step = search.grid.steps(bounds)?;
+    let layout = Layout::new(&search.grid, bounds)?;
+    let (step, dims, grid_points) = (layout.step, layout.dims, layout.points);
     let (lo, hi) = (bounds.low(), bounds.high());
-    let too_many = |value: f64| TuneError::TooLarge { what: "grid points", value, max: MAX_GRID_POINTS };
-    let mut dims = [0usize; 3];
-    for i in 0..3 {
-        dims[i] = grid_axis(lo[i], hi[i], step[i]).ok_or_else(|| too_many((hi[i] - lo[i]) / step[i]))?;
-    }
-    let grid_points = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).filter(|&n| n <= MAX_GRID_POINTS);
-    let grid_points = grid_points.ok_or_else(|| too_many(dims.iter().map(|&d| d as f64).product()))?;
-    let at = |i: usize, k: usize| lo[i] + k as f64 * step[i];
+    let at = |i: usize, k: usize| layout.coord(i, k);
     let options = lp.options();
     let spec = search.spec;
     let evaluator = search.objective.evaluator(lp)?;
@@ -517,7 +513,7 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
                             continue;
                         }
                         checks += 1;
-                        let (violation, _) = spec.check(&fr.margins(g, &options), 0.0);
+                        let violation = spec.violation(&fr.margins(g, &options));
                         if violation <= 0.0 {
                             best = (v, idx);
                         } else {
@@ -539,7 +535,7 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
     if idx == usize::MAX {
         return Err(TuneError::SpecInfeasible { spec: spec.to_string(), points: grid_points, least_violation });
     }
-    let grid_point = [at(0, idx / (dims[1] * dims[2])), at(1, (idx / dims[2]) % dims[1]), at(2, idx % dims[2])];
+    let grid_point = layout.point(idx);
     let grid_gains = bounds.gains(grid_point)?;
     let (mut gains, mut value) = (grid_gains, grid_value);
     let mut evaluations = grid_points;
@@ -563,7 +559,7 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         }
     }
     let margins = fr.margins(gains, &options);
-    let (_, active) = spec.check(&margins, 5e-3);
+    let active = spec.active(&margins, 5e-3);
     let x = gains.to_array();
     let mut on_edge = Vec::new();
     for (i, name) in ["kp", "ti", "td"].into_iter().enumerate() {
