@@ -5,7 +5,9 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use pid_plant::batch::OneByOne;
 use pid_plant::{ClosedLoop, Gains, PidOptions, Profile, Trajectory, paper};
-use pid_tune::{OptimumSearch, find_optimum};
+use pid_tune::{
+    ConstrainedSearch, Grid, Objective, OptimumSearch, Spec, benchmark, find_constrained_optimum, find_optimum,
+};
 
 fn closed_loop(c: &mut Criterion) {
     eprintln!("machine: {}", emtd3_lab::machine());
@@ -69,6 +71,19 @@ fn optimum(c: &mut Criterion) {
     g.bench_function("case_i_step_0.1_1thread_one_by_one", |b| {
         b.iter(|| pool.install(|| find_optimum(&scalar, &paper::case_i_box(), &fine).unwrap()))
     });
+    // A batch plant (e^{−s}/(1 + s)) on 40 000 grid points, without and with a spec: the same
+    // objective (setpoint ISE), grid and pool; the constrained search's polish is its default.
+    let (lp, bounds) = benchmark::batch().unwrap()[2].setup().unwrap();
+    let unconstrained = OptimumSearch { grid: Grid::Points(40_000), ..OptimumSearch::default() };
+    g.bench_function("unconstrained", |b| b.iter(|| find_optimum(&lp, &bounds, &unconstrained).unwrap()));
+    let constrained = ConstrainedSearch::new(Objective::Ise, Spec::balanced());
+    g.bench_function("constrained", |b| b.iter(|| find_constrained_optimum(&lp, &bounds, &constrained).unwrap()));
+    let grid_only = ConstrainedSearch { refine: None, ..constrained };
+    g.bench_function("constrained_grid_only", |b| {
+        b.iter(|| find_constrained_optimum(&lp, &bounds, &grid_only).unwrap())
+    });
+    let load = ConstrainedSearch::new(Objective::Both { load: 1.0 }, Spec::balanced());
+    g.bench_function("constrained_both", |b| b.iter(|| find_constrained_optimum(&lp, &bounds, &load).unwrap()));
     g.finish();
 }
 

@@ -145,6 +145,41 @@ impl Controller {
         }
         c
     }
+
+    /// `C` at a grid point, from its precomputed `z⁻¹` and `1/(1 − z⁻¹)`: one complex
+    /// division (none unfiltered), where [`Controller::at`] takes two.
+    #[inline(always)]
+    fn at_grid(&self, zinv: Complex64, integ: Complex64) -> Complex64 {
+        let one = Complex64::new(1.0, 0.0);
+        let mut c = Complex64::new(self.kp, 0.0) + integ * self.ki;
+        if self.kd != 0.0 {
+            let diff = one - zinv;
+            c += if self.a == 0.0 { diff * self.kd } else { diff * self.kd / (one - zinv * self.a) };
+        }
+        c
+    }
+}
+
+/// Upper bounds on the peaks `Ms`, `Mt`, `Mks` (`+∞`: unbounded), for
+/// [`FrequencyResponse::exceeds`].
+///
+/// ```
+/// let b = pid_plant::PeakBounds { ms: 1.6, ..pid_plant::PeakBounds::NONE };
+/// assert!(b.mt.is_infinite() && b.mks.is_infinite());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeakBounds {
+    /// `max |S| ≤ ms`.
+    pub ms: f64,
+    /// `max |T| ≤ mt`.
+    pub mt: f64,
+    /// `max |C S| ≤ mks`.
+    pub mks: f64,
+}
+
+impl PeakBounds {
+    /// No bound at all.
+    pub const NONE: Self = Self { ms: f64::INFINITY, mt: f64::INFINITY, mks: f64::INFINITY };
 }
 
 /// A plant's frequency response on a log-spaced grid up to the Nyquist frequency, computed once
@@ -164,6 +199,8 @@ pub struct FrequencyResponse {
     omega: Vec<f64>,
     /// `e^{−jωΔt}` at each grid frequency.
     zinv: Vec<Complex64>,
+    /// `1/(1 − e^{−jωΔt})`, the integral's factor, at each grid frequency.
+    integ: Vec<Complex64>,
     /// `P(e^{jωΔt})`.
     response: Vec<Complex64>,
     /// Plant poles strictly outside the unit circle.
@@ -205,7 +242,8 @@ impl FrequencyResponse {
                 }
             })
             .collect();
-        let zinv = omega.iter().map(|&w| Complex64::from_polar(1.0, -w * dt)).collect();
+        let zinv: Vec<Complex64> = omega.iter().map(|&w| Complex64::from_polar(1.0, -w * dt)).collect();
+        let integ = zinv.iter().map(|&z| (Complex64::new(1.0, 0.0) - z).inv()).collect();
         let (mut unstable_poles, mut integrators, mut on_circle) = (0, 0, false);
         if plant.order() > 0 {
             let poles = plant.a_matrix().eigenvalues().map_err(|_| PlantError::Singular { context: "plant poles" })?;
@@ -220,8 +258,16 @@ impl FrequencyResponse {
                 }
             }
         }
-        let mut fr =
-            Self { plant: plant.clone(), omega, zinv, response: Vec::new(), unstable_poles, integrators, on_circle };
+        let mut fr = Self {
+            plant: plant.clone(),
+            omega,
+            zinv,
+            integ,
+            response: Vec::new(),
+            unstable_poles,
+            integrators,
+            on_circle,
+        };
         fr.response = fr.omega.iter().map(|&w| fr.plant_at(w)).collect();
         Ok(fr)
     }
@@ -291,7 +337,7 @@ impl FrequencyResponse {
         let c = Controller::new(gains, options, self.dt());
         (0..self.omega.len())
             .map(|k| {
-                let ck = c.at(self.zinv[k]);
+                let ck = c.at_grid(self.zinv[k], self.integ[k]);
                 LoopPoint { omega: self.omega[k], l: ck * self.response[k], c: ck }
             })
             .collect()
@@ -313,6 +359,45 @@ impl FrequencyResponse {
     /// (`0.6 %` in frequency with the default grid) of [`FrequencyResponse::margins`].
     pub fn grid_margins(&self, gains: Gains, options: &PidOptions) -> Margins {
         self.margins_with(Controller::new(gains, options, self.dt()), false)
+    }
+
+    /// A grid frequency at which the loop breaks one of `bounds` — `|S| > ms`, `|T| > mt` or
+    /// `|C S| > mks` — as its index into [`FrequencyResponse::omega`], scanning from index
+    /// `start` on (round the grid's end); `None` where the grid has none.
+    ///
+    /// A peak is a supremum over frequency, so one frequency that breaks a bound proves the
+    /// bound broken: a `Some` is exact, whatever the grid. A `None` only says so for the grid
+    /// (the peak between its points may be higher: [`FrequencyResponse::margins`] refines it),
+    /// and says nothing of stability. This is the search's cheap reject: no square root and no
+    /// division but the derivative filter's, and a caller that passes the index it last got
+    /// back usually rejects its next candidate at the first frequency it looks at.
+    ///
+    /// ```
+    /// use pid_plant::{paper, Gains, PeakBounds};
+    /// let lp = paper::closed_loop()?;
+    /// let fr = lp.frequency_response(2000)?;
+    /// let g = Gains::new(2.0, 12.0, 4.0)?;
+    /// let ms = fr.margins(g, &lp.options()).ms;
+    /// let k = fr.exceeds(g, &lp.options(), PeakBounds { ms: 0.99 * ms, ..PeakBounds::NONE }, 0);
+    /// assert!(fr.loop_at(g, &lp.options(), fr.omega()[k.unwrap()]).s().norm() > 0.99 * ms);
+    /// assert_eq!(fr.exceeds(g, &lp.options(), PeakBounds { ms: ms, ..PeakBounds::NONE }, 0), None);
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn exceeds(&self, gains: Gains, options: &PidOptions, bounds: PeakBounds, start: usize) -> Option<usize> {
+        let c = Controller::new(gains, options, self.dt());
+        let n = self.omega.len();
+        let start = if start < n { start } else { 0 };
+        // |S| > ms ⟺ |1 + L|² ms² < 1; |T| > mt ⟺ |L|² > mt² |1 + L|²; |C S| > mks likewise.
+        let (ms2, mt2, mks2) = (bounds.ms * bounds.ms, bounds.mt * bounds.mt, bounds.mks * bounds.mks);
+        let (check_t, check_cs) = (bounds.mt.is_finite(), bounds.mks.is_finite());
+        let breaks = |k: usize| {
+            let ck = c.at_grid(self.zinv[k], self.integ[k]);
+            let l = ck * self.response[k];
+            let f2 = (Complex64::new(1.0, 0.0) + l).norm_sqr();
+            // A NaN (a pole of C or P on the grid) proves nothing.
+            f2 * ms2 < 1.0 || (check_t && l.norm_sqr() > mt2 * f2) || (check_cs && ck.norm_sqr() > mks2 * f2)
+        };
+        (start..n).chain(0..start).find(|&k| breaks(k))
     }
 
     fn margins_with(&self, c: Controller, refine: bool) -> Margins {
@@ -337,7 +422,7 @@ impl FrequencyResponse {
         let s_target = core::f64::consts::FRAC_1_SQRT_2;
         let mut s_started_below = false;
         for k in 0..n {
-            let ck = c.at(self.zinv[k]);
+            let ck = c.at_grid(self.zinv[k], self.integ[k]);
             let l = ck * self.response[k];
             let f = one + l;
             let (s, t, cs) = (f.inv().norm(), (l / f).norm(), (ck / f).norm());

@@ -77,7 +77,8 @@ pub use discrete::{DelayRounding, DiscretePlant, Discretisation, MAX_DELAY_SAMPL
 pub use error::{PlantError, Result};
 pub use expm::expm;
 pub use frequency::{
-    DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, closed_loop_poles,
+    DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, PeakBounds,
+    closed_loop_poles,
 };
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::Gains;

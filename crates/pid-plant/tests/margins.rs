@@ -209,3 +209,44 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// `exceeds` agrees with the grid's own peaks: a frequency it returns breaks a bound there
+    /// (recomputed independently by `loop_at`), and it returns none exactly when the grid's
+    /// peaks are all within the bounds, whichever index it starts from.
+    #[test]
+    fn exceeds_names_a_breaking_frequency_exactly_when_the_grids_peaks_break_a_bound(
+        k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.05f64..1.0, theta in 0.05f64..5.0,
+        kp in 0.0f64..10.0, ti in 0.3f64..40.0, td in 0.0f64..3.0, filter in prop::option::of(0.01f64..1.0),
+        ms in 1.0f64..3.0, mt in prop::option::of(1.0f64..3.0), mks in prop::option::of(0.1f64..30.0),
+        start in 0usize..3000,
+    ) {
+        let dt = (t1 / 20.0).min(0.5);
+        let plant = sopdt(k, t1, r * t1, theta, dt);
+        let fr = FrequencyResponse::of(&plant, 500).unwrap();
+        let options = PidOptions { derivative_filter: filter, ..PidOptions::default() };
+        let gains = Gains::new(kp, ti, td).unwrap();
+        let bounds = PeakBounds { ms, mt: mt.unwrap_or(f64::INFINITY), mks: mks.unwrap_or(f64::INFINITY) };
+        let grid = fr.loop_response(gains, &options);
+        let breaks = |p: &LoopPoint| {
+            let cs = (p.c * p.s()).norm();
+            p.s().norm() > bounds.ms || p.t().norm() > bounds.mt || cs > bounds.mks
+        };
+        // Within rounding of a bound the two computations may disagree: skip those loops.
+        let near = grid.iter().any(|p| {
+            [(p.s().norm(), bounds.ms), (p.t().norm(), bounds.mt), ((p.c * p.s()).norm(), bounds.mks)]
+                .iter()
+                .any(|&(v, b)| b.is_finite() && rel(v, b) < 1e-9)
+        });
+        prop_assume!(!near);
+        match fr.exceeds(gains, &options, bounds, start) {
+            Some(i) => {
+                let w = fr.omega()[i];
+                prop_assert!(breaks(&fr.loop_at(gains, &options, w)), "index {} does not break a bound", i);
+            }
+            None => prop_assert!(!grid.iter().any(breaks), "a grid frequency breaks a bound"),
+        }
+    }
+}

@@ -6,9 +6,10 @@
 
 use core::fmt;
 
+use pid_plant::batch::LANES;
 use pid_plant::{
-    ClosedLoop, DEFAULT_FREQUENCY_POINTS, Disturbance, DisturbanceInput, GainBox, Gains, Margins, Plant, Profile,
-    Trajectory,
+    ClosedLoop, DEFAULT_FREQUENCY_POINTS, Disturbance, DisturbanceInput, FrequencyResponse, GainBox, Gains, Margins,
+    PeakBounds, PidOptions, Plant, Profile, Trajectory,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -108,7 +109,13 @@ impl Objective {
             ),
             None => None,
         };
-        Ok(Evaluator { objective: *self, setpoint: lp.clone(), load, traj: Trajectory::with_capacity(lp.horizon()) })
+        Ok(Evaluator {
+            objective: *self,
+            setpoint: lp.clone(),
+            load,
+            traj: Trajectory::with_capacity(lp.horizon()),
+            ring: Vec::new(),
+        })
     }
 }
 
@@ -130,6 +137,8 @@ pub struct Evaluator<P> {
     setpoint: ClosedLoop<P>,
     load: Option<ClosedLoop<P>>,
     traj: Trajectory,
+    /// The SIMD lanes' delay line ([`ClosedLoop::simd_lanes`]).
+    ring: Vec<f64>,
 }
 
 impl<P: Plant> Evaluator<P> {
@@ -160,6 +169,23 @@ impl<P: Plant> Evaluator<P> {
             }
         };
         if v.is_nan() || v > bound { f64::INFINITY } else { v }
+    }
+
+    /// [`Evaluator::bounded`] for each of `gains` (at most [`LANES`]) into `out`: setpoint ISE
+    /// in SIMD lanes where the plant allows ([`ClosedLoop::simd_lanes`], the scalar run's very
+    /// bits), the rest one by one.
+    fn bounded_lanes(&mut self, gains: &[Gains], bound: f64, out: &mut [f64]) {
+        let dt = self.setpoint.dt();
+        let simd = self.objective == Objective::Ise
+            && matches!(self.setpoint.simd_lanes(gains, bound / dt, &mut self.ring, out), Ok(true));
+        for (o, &g) in out.iter_mut().zip(gains) {
+            *o = if simd && !o.is_nan() {
+                let v = *o * dt;
+                if v.is_nan() || v > bound { f64::INFINITY } else { v }
+            } else {
+                self.bounded(g, bound)
+            };
+        }
     }
 
     /// The objective.
@@ -356,6 +382,12 @@ impl Spec {
         self.violations(m).filter(|&(_, _, peak)| peak).fold(f64::NEG_INFINITY, |w, (_, v, _)| w.max(v))
     }
 
+    /// The spec's peak bounds (`+∞` where it has none), for [`FrequencyResponse::exceeds`].
+    pub fn peak_bounds(&self) -> PeakBounds {
+        let inf = f64::INFINITY;
+        PeakBounds { ms: self.ms.unwrap_or(inf), mt: self.mt.unwrap_or(inf), mks: self.mks.unwrap_or(inf) }
+    }
+
     /// Whether `m` meets the spec (stable, and every bound).
     pub fn satisfied_by(&self, m: &Margins) -> bool {
         self.violation(m) <= 0.0
@@ -384,9 +416,6 @@ impl fmt::Display for Spec {
     }
 }
 
-/// Frequencies of the coarse grid that screens candidates before their margins are refined.
-const SCREEN_POINTS: usize = 200;
-
 /// How [`find_constrained_optimum`] searches: the grid, the polish, the frequency grid.
 ///
 /// ```
@@ -410,14 +439,15 @@ pub struct ConstrainedSearch {
 }
 
 impl ConstrainedSearch {
-    /// A grid of about 40 000 points (34 along each free axis), the default polish and the
-    /// default frequency grid.
+    /// A grid of about 40 000 points (34 along each free axis), a polish of 200 evaluations per
+    /// Nelder–Mead (a simplex against a bound converges slowly; the restarts do more than a
+    /// larger budget), and the default frequency grid.
     pub fn new(objective: Objective, spec: Spec) -> Self {
         Self {
             objective,
             spec,
             grid: Grid::Points(40_000),
-            refine: Some(NelderMeadOptions { max_evaluations: 600, ..NelderMeadOptions::default() }),
+            refine: Some(NelderMeadOptions { max_evaluations: 200, f_tol: 1e-10, x_tol: 1e-7 }),
             frequency_points: DEFAULT_FREQUENCY_POINTS,
         }
     }
@@ -444,23 +474,139 @@ pub struct ConstrainedOptimum {
     pub grid_value: f64,
     /// Grid points.
     pub grid_points: usize,
-    /// Objective runs (grid and polish).
+    /// Objective runs, pruned or not (the grid's passes and the polish).
     pub evaluations: usize,
-    /// Refined margin evaluations (the candidates that beat the best feasible point before them
-    /// and pass the coarse screen, and the polish's).
+    /// Refined margin evaluations: the candidates that beat the best feasible point before them
+    /// and that [`FrequencyResponse::exceeds`] could not reject, in the grid's passes and the
+    /// polish.
     pub margin_evaluations: usize,
 }
 
-/// The best gains of `lp` in `bounds` for `search.objective` under `search.spec`: every grid
-/// point in parallel (rayon; bit-identical at any thread count), the margins computed only for
-/// a point that beats the best feasible one before it in its plane (and first on a coarse
-/// 200-point grid, whose peaks, lower bounds of the true ones, reject most infeasible points
-/// exactly), then a Nelder–Mead polish
-/// that treats an infeasible point as `+∞`. Needs the plant's linear model for the margins
-/// ([`pid_plant::PlantError::NotLinear`] otherwise).
+/// The strides of [`find_constrained_optimum`]'s passes along each axis: every fourth point,
+/// every second, then all. A spec leaves a small part of a box feasible (`Ms ≤ 1.6` often a
+/// tenth of its `Kp` range), so the fourth points alone may find no better bound than a loop
+/// without control.
+const PASS_STRIDES: [usize; 3] = [4, 2, 1];
+
+/// What one pass of the constrained grid needs, shared by its workers.
+struct Pass<'a, P> {
+    evaluator: &'a Evaluator<P>,
+    fr: &'a FrequencyResponse,
+    spec: Spec,
+    options: PidOptions,
+    bounds: &'a GainBox,
+    layout: &'a Layout,
+}
+
+impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
+    /// The candidates `(value, index)` among the grid points whose every axis index is a
+    /// multiple of `stride`: those of value at most `bound` that no frequency of the grid rejects
+    /// ([`FrequencyResponse::exceeds`], from the frequency that rejected the plane's last point:
+    /// a reject is exact, since a peak is a supremum). Each run stops as soon as it passes
+    /// `bound`. The candidates come sorted by `(value, index)`, so the same at any thread count.
+    fn candidates(&self, stride: usize, bound: f64) -> Vec<(f64, usize)> {
+        let dims = self.layout.dims;
+        let peaks = self.spec.peak_bounds();
+        let mut found: Vec<(f64, usize)> = (0..dims[0].div_ceil(stride))
+            .into_par_iter()
+            .map_init(
+                || (self.evaluator.clone(), Vec::with_capacity(LANES)),
+                |(ev, batch), a| {
+                    let a = a * stride;
+                    let mut found = Vec::new();
+                    let mut witness = 0usize;
+                    let mut flush = |batch: &mut Vec<(Gains, usize)>, found: &mut Vec<(f64, usize)>| {
+                        let gains: [Gains; LANES] = core::array::from_fn(|l| batch[l.min(batch.len() - 1)].0);
+                        let mut out = [f64::INFINITY; LANES];
+                        ev.bounded_lanes(&gains[..batch.len()], bound, &mut out[..batch.len()]);
+                        for (l, &(g, idx)) in batch.iter().enumerate() {
+                            if out[l] > bound || !out[l].is_finite() {
+                                continue;
+                            }
+                            match self.fr.exceeds(g, &self.options, peaks, witness) {
+                                Some(k) => witness = k,
+                                None => found.push((out[l], idx)),
+                            }
+                        }
+                        batch.clear();
+                    };
+                    for b in (0..dims[1]).step_by(stride) {
+                        for c in (0..dims[2]).step_by(stride) {
+                            let idx = (a * dims[1] + b) * dims[2] + c;
+                            let Ok(g) = self.bounds.gains(self.layout.point(idx)) else { continue };
+                            batch.push((g, idx));
+                            if batch.len() == LANES {
+                                flush(batch, &mut found);
+                            }
+                        }
+                    }
+                    if !batch.is_empty() {
+                        flush(batch, &mut found);
+                    }
+                    found
+                },
+            )
+            .flatten()
+            .collect();
+        found.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        found
+    }
+
+    /// The first of `candidates` (sorted) whose margins, refined and checked in full
+    /// (stability, every bound), meet the spec, and the margin evaluations that took.
+    fn first_feasible(&self, candidates: &[(f64, usize)]) -> (Option<(f64, usize)>, usize) {
+        for (checks, &(v, idx)) in candidates.iter().enumerate() {
+            let Ok(g) = self.bounds.gains(self.layout.point(idx)) else { continue };
+            if self.spec.satisfied_by(&self.fr.margins(g, &self.options)) {
+                return (Some((v, idx)), checks + 1);
+            }
+        }
+        (None, candidates.len())
+    }
+
+    /// The smallest violation of the spec ([`Spec::violation`]) among the grid points whose
+    /// every axis index is a multiple of `stride`: what [`TuneError::SpecInfeasible`] reports.
+    fn least_violation(&self, stride: usize) -> f64 {
+        let dims = self.layout.dims;
+        (0..dims[0].div_ceil(stride))
+            .into_par_iter()
+            .map(|a| {
+                let mut least = f64::INFINITY;
+                for b in (0..dims[1]).step_by(stride) {
+                    for c in (0..dims[2]).step_by(stride) {
+                        let idx = (a * stride * dims[1] + b) * dims[2] + c;
+                        if let Ok(g) = self.bounds.gains(self.layout.point(idx)) {
+                            least = least.min(self.spec.violation(&self.fr.margins(g, &self.options)));
+                        }
+                    }
+                }
+                least
+            })
+            .reduce(|| f64::INFINITY, f64::min)
+    }
+}
+
+/// The best gains of `lp` in `bounds` for `search.objective` under `search.spec`.
 ///
-/// Errors: [`TuneError::SpecInfeasible`] when no grid point is stable and meets the spec (a
-/// looser spec, or a larger box), with the smallest violation found.
+/// 1. **First passes** over every fourth and every second grid point along each axis find a
+///    feasible value that the whole grid's best cannot exceed, so that the full pass prunes from
+///    its first point on.
+/// 2. **The grid**, every point in parallel (rayon; bit-identical at any thread count): the
+///    objective first (setpoint ISE in SIMD lanes where the plant allows, every run stopped once
+///    it cannot beat the best feasible value before it), then an exact reject on the frequency
+///    grid ([`FrequencyResponse::exceeds`]: one frequency where a peak breaks its bound), and
+///    only for the few points that survive both, the margins refined and checked in full
+///    (stability, every bound).
+/// 3. **The polish**, a Nelder–Mead from the best feasible grid point on the cheap test, its
+///    best points checked in full afterwards (the answer always meets the spec; the grid point
+///    if no polished point beats it). Where its best points' refined peaks lie just over a
+///    bound, between grid frequencies, it runs again with the cheap test tightened; and it
+///    restarts from its answer while that improves.
+///
+/// Needs the plant's linear model for the margins ([`pid_plant::PlantError::NotLinear`]
+/// otherwise). Errors: [`TuneError::SpecInfeasible`] when no grid point is stable and meets the
+/// spec (a looser spec, or a larger box), with the smallest violation among every fourth point
+/// along each axis.
 ///
 /// ```
 /// use pid_plant::paper;
@@ -479,83 +625,46 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
 ) -> Result<ConstrainedOptimum> {
     search.objective.validate()?;
     let fr = lp.frequency_response(search.frequency_points)?;
-    let screen = lp.frequency_response(SCREEN_POINTS.min(search.frequency_points))?;
     let layout = Layout::new(&search.grid, bounds)?;
     let (step, dims, grid_points) = (layout.step, layout.dims, layout.points);
     let (lo, hi) = (bounds.low(), bounds.high());
-    let at = |i: usize, k: usize| layout.coord(i, k);
-    let options = lp.options();
-    let spec = search.spec;
+    let (options, spec) = (lp.options(), search.spec);
     let evaluator = search.objective.evaluator(lp)?;
-    // Per Kp plane: the best feasible (value, index), the least violation seen, margin evaluations.
-    let (best, least_violation, margin_evaluations) = (0..dims[0])
-        .into_par_iter()
-        .map_init(
-            || evaluator.clone(),
-            |ev, a| {
-                let mut best = (f64::INFINITY, usize::MAX);
-                let mut least = f64::INFINITY;
-                let mut checks = 0usize;
-                for b in 0..dims[1] {
-                    for c in 0..dims[2] {
-                        let idx = (a * dims[1] + b) * dims[2] + c;
-                        let Ok(g) = bounds.gains([at(0, a), at(1, b), at(2, c)]) else { continue };
-                        let v = ev.bounded(g, best.0);
-                        if v >= best.0 || v.is_nan() {
-                            continue;
-                        }
-                        // The coarse grid's peaks are lower bounds of the true ones: a point
-                        // whose coarse peak already breaks a bound is out, without refining.
-                        let rough = screen.grid_margins(g, &options);
-                        let over = spec.peak_violation(&rough);
-                        if over > 0.0 {
-                            least = least.min(over);
-                            continue;
-                        }
-                        checks += 1;
-                        let violation = spec.violation(&fr.margins(g, &options));
-                        if violation <= 0.0 {
-                            best = (v, idx);
-                        } else {
-                            least = least.min(violation);
-                        }
-                    }
-                }
-                (best, least, checks)
-            },
-        )
-        .reduce(
-            || ((f64::INFINITY, usize::MAX), f64::INFINITY, 0),
-            |x, y| {
-                let b = if y.0.0.total_cmp(&x.0.0).then(y.0.1.cmp(&x.0.1)).is_lt() { y.0 } else { x.0 };
-                (b, x.1.min(y.1), x.2 + y.2)
-            },
-        );
-    let (grid_value, idx) = best;
-    if idx == usize::MAX {
-        return Err(TuneError::SpecInfeasible { spec: spec.to_string(), points: grid_points, least_violation });
+    let pass = Pass { evaluator: &evaluator, fr: &fr, spec, options, bounds, layout: &layout };
+    // 1. The first passes, on every fourth and every second point along each axis, then 2. the
+    // grid, each pruned by the best feasible value of the pass before.
+    let (mut bound, mut margin_evaluations, mut evaluations) = (f64::INFINITY, 0usize, 0usize);
+    let mut best = None;
+    for stride in PASS_STRIDES {
+        let (found, checks) = pass.first_feasible(&pass.candidates(stride, bound));
+        margin_evaluations += checks;
+        evaluations += dims.iter().map(|&d| d.div_ceil(stride)).product::<usize>();
+        if let Some((v, _)) = found {
+            bound = v;
+        }
+        best = found;
     }
+    if best.is_none() && bound.is_finite() {
+        // Only a plant whose runs differ from one run to the next (a noisy sensor) gets here.
+        let (again, checks) = pass.first_feasible(&pass.candidates(1, f64::INFINITY));
+        (best, margin_evaluations) = (again, margin_evaluations + checks);
+        evaluations += grid_points;
+    }
+    let Some((grid_value, idx)) = best else {
+        let least_violation = pass.least_violation(PASS_STRIDES[0]);
+        return Err(TuneError::SpecInfeasible { spec: spec.to_string(), points: grid_points, least_violation });
+    };
     let grid_point = layout.point(idx);
     let grid_gains = bounds.gains(grid_point)?;
     let (mut gains, mut value) = (grid_gains, grid_value);
-    let mut evaluations = grid_points;
-    let mut margin_evaluations = margin_evaluations;
     if let Some(nm_options) = search.refine {
-        let mut ev = evaluator.clone();
-        let mut objective = |x: &[f64]| {
-            let Ok(g) = bounds.gains([x[0], x[1], x[2]]) else { return f64::INFINITY };
-            let v = ev.value(g);
-            if !v.is_finite() {
-                return v;
-            }
-            margin_evaluations += 1;
-            if spec.satisfied_by(&fr.margins(g, &options)) { v } else { f64::INFINITY }
-        };
-        let nm = nelder_mead(&mut objective, &grid_point, &step, &lo, &hi, nm_options)?;
-        evaluations += nm.evaluations;
-        if nm.f < grid_value {
-            gains = bounds.gains([nm.x[0], nm.x[1], nm.x[2]])?;
-            value = nm.f;
+        // 3. The polish (see `polish`).
+        let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
+        let (v, g, runs, checks) = polish(&problem, grid_gains, grid_value, step, nm_options)?;
+        evaluations += runs;
+        margin_evaluations += checks;
+        if v < value {
+            (value, gains) = (v, g);
         }
     }
     let margins = fr.margins(gains, &options);
@@ -583,6 +692,127 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         evaluations,
         margin_evaluations,
     })
+}
+
+/// Rounds of one Nelder–Mead of the polish: each after the first tightens the cheap test's peak
+/// bounds by what the last round's refined peaks exceeded them by.
+const POLISH_ROUNDS: usize = 3;
+
+/// The points of one Nelder–Mead of the polish checked in full, best first.
+const POLISH_CHECKS: usize = 8;
+
+/// Nelder–Mead restarts of the polish: a simplex that presses against a bound collapses along
+/// it, and a fresh one from its best point (half the size) moves on.
+const POLISH_RESTARTS: usize = 4;
+
+/// The objective, its spec and its loop's frequency response: what the polish runs on.
+struct Problem<'a, P> {
+    evaluator: &'a Evaluator<P>,
+    fr: &'a FrequencyResponse,
+    spec: Spec,
+    options: PidOptions,
+    bounds: &'a GainBox,
+}
+
+/// The polish of [`find_constrained_optimum`] from the feasible grid point `start` of value
+/// `start_value`: `(value, gains, objective runs, refined margin evaluations)`, the grid point
+/// itself if nothing feasible beats it.
+///
+/// Each Nelder–Mead runs on the cheap test: a point that a grid frequency rejects
+/// ([`FrequencyResponse::exceeds`]) is `+∞`, every other keeps its value and is recorded.
+/// Afterwards the recorded points are checked in full, best first, up to [`POLISH_CHECKS`] of
+/// them; the first that meets the spec is the answer. A peak can lie between grid frequencies
+/// (the more so where a long dead time turns `L` fast), so the simplex, which presses against
+/// the bound, may end on points whose refined peak is just over it: then the next round runs
+/// again with the peak bounds tightened by twice the largest relative excess seen, up to
+/// [`POLISH_ROUNDS`] rounds. A gain or phase margin has no cheap test: with one in the spec, a
+/// point that would beat the best point checked so far is checked in full at once. The whole
+/// restarts from its answer, with half the simplex, while that improves (up to
+/// [`POLISH_RESTARTS`] times).
+fn polish<P: Plant + Clone>(
+    problem: &Problem<'_, P>,
+    start: Gains,
+    start_value: f64,
+    step: [f64; 3],
+    nm_options: NelderMeadOptions,
+) -> Result<(f64, Gains, usize, usize)> {
+    let (mut best, mut runs, mut checks) = ((start_value, start), 0usize, 0usize);
+    let mut step = step;
+    for _ in 0..=POLISH_RESTARTS {
+        let (found, r, c) = nelder_mead_on_cheap_test(problem, best.1, best.0, step, nm_options)?;
+        (runs, checks) = (runs + r, checks + c);
+        match found {
+            Some(f) if f.0 < best.0 - 1e-9 * best.0.abs() => best = f,
+            Some(f) if f.0 < best.0 => return Ok((f.0, f.1, runs, checks)),
+            _ => break,
+        }
+        step = step.map(|s| s / 2.0);
+    }
+    Ok((best.0, best.1, runs, checks))
+}
+
+/// A feasible point `(value, gains)`, if one was found.
+type Found = Option<(f64, Gains)>;
+
+/// One Nelder–Mead of [`polish`] with its rounds: the best feasible point it found below
+/// `start_value`, objective runs, refined margin evaluations.
+fn nelder_mead_on_cheap_test<P: Plant + Clone>(
+    problem: &Problem<'_, P>,
+    start: Gains,
+    start_value: f64,
+    step: [f64; 3],
+    nm_options: NelderMeadOptions,
+) -> Result<(Found, usize, usize)> {
+    let Problem { evaluator, fr, spec, options, bounds } = *problem;
+    let (lo, hi) = (bounds.low(), bounds.high());
+    let eager = spec.gm().is_some() || spec.pm().is_some();
+    let (mut runs, mut checks) = (0usize, 0usize);
+    let mut tighten = 1.0f64;
+    for _ in 0..POLISH_ROUNDS {
+        let base = spec.peak_bounds();
+        let peaks = PeakBounds { ms: base.ms * tighten, mt: base.mt * tighten, mks: base.mks * tighten };
+        let mut ev = evaluator.clone();
+        let mut witness = 0usize;
+        let mut ran: Vec<(f64, Gains)> = Vec::new();
+        let mut best_checked = start_value;
+        let mut objective = |x: &[f64]| {
+            let Ok(g) = bounds.gains([x[0], x[1], x[2]]) else { return f64::INFINITY };
+            let v = ev.value(g);
+            if v >= start_value {
+                return v; // not better than the start (or +∞: the objective is never NaN)
+            }
+            if let Some(k) = fr.exceeds(g, &options, peaks, witness) {
+                witness = k;
+                return f64::INFINITY;
+            }
+            if eager && v < best_checked {
+                checks += 1;
+                if !spec.satisfied_by(&fr.margins(g, &options)) {
+                    return f64::INFINITY;
+                }
+                best_checked = v;
+            }
+            ran.push((v, g));
+            v
+        };
+        let nm = nelder_mead(&mut objective, &start.to_array(), &step, &lo, &hi, nm_options)?;
+        runs += nm.evaluations;
+        ran.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut excess = 0.0f64;
+        for &(v, g) in ran.iter().take(POLISH_CHECKS) {
+            checks += 1;
+            let m = fr.margins(g, &options);
+            if spec.satisfied_by(&m) {
+                return Ok((Some((v, g)), runs, checks));
+            }
+            excess = excess.max(spec.peak_violation(&m));
+        }
+        if !(excess > 0.0 && excess.is_finite()) {
+            break; // nothing recorded, or no peak between grid frequencies: tightening won't help
+        }
+        tighten /= 1.0 + 2.0 * excess;
+    }
+    Ok((None, runs, checks))
 }
 
 /// One point of a trade-off curve: the constrained optimum at one `Ms` bound.
