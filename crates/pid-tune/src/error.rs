@@ -86,7 +86,8 @@ pub enum TuneError {
     },
     /// No point of the searched grid gives a stable loop that meets the robustness spec.
     #[error(
-        "no gains on the {points}-point grid meet the spec ({spec}); the least violation was {least_violation:.3} (relative): loosen the spec or widen the box"
+        "no gains on the {points}-point grid meet the spec ({spec}); {}: loosen the spec or widen the box",
+        least_violation_words(*.least_violation)
     )]
     SpecInfeasible {
         /// The spec, in words.
@@ -105,4 +106,13 @@ pub type Result<T> = core::result::Result<T, TuneError>;
 /// A sampling interval a loop would accept, or the plant crate's own error for it.
 pub(crate) fn check_dt(dt: f64) -> Result<f64> {
     if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }.into()) }
+}
+
+/// The least violation of [`TuneError::SpecInfeasible`] in words.
+fn least_violation_words(v: f64) -> String {
+    if v.is_finite() {
+        format!("the least violation was {:.1} %", 100.0 * v)
+    } else {
+        "every point checked closes an unstable loop".into()
+    }
 }

@@ -605,8 +605,8 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
 ///
 /// Needs the plant's linear model for the margins ([`pid_plant::PlantError::NotLinear`]
 /// otherwise). Errors: [`TuneError::SpecInfeasible`] when no grid point is stable and meets the
-/// spec (a looser spec, or a larger box), with the smallest violation among every fourth point
-/// along each axis.
+/// spec (a looser spec, or a larger box), with the smallest violation among its points (every
+/// fourth along each axis of a grid of more than 20 000).
 ///
 /// ```
 /// use pid_plant::paper;
@@ -651,7 +651,9 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         evaluations += grid_points;
     }
     let Some((grid_value, idx)) = best else {
-        let least_violation = pass.least_violation(PASS_STRIDES[0]);
+        // Every point of a small grid, every fourth along each axis of a large one.
+        let stride = if grid_points <= 20_000 { 1 } else { PASS_STRIDES[0] };
+        let least_violation = pass.least_violation(stride);
         return Err(TuneError::SpecInfeasible { spec: spec.to_string(), points: grid_points, least_violation });
     };
     let grid_point = layout.point(idx);
