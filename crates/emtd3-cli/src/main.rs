@@ -3,6 +3,9 @@
 //! ```text
 //! emtd3 rules    --tf "0.3/(25s^2+10s+1)" --delay 10
 //! emtd3 optimum  --tf "(1-0.5s)/(s+1)^3" --dt 0.1 --samples 300 --json
+//! emtd3 optimum  --tf "1/(10s+1)" --delay 1 --objective load --ms 1.6
+//! emtd3 margins  --tf "1/(10s+1)" --delay 1 --kp 5 --ti 8 --td 0.4
+//! emtd3 tradeoff --tf "1/(10s+1)" --delay 1 --objective both
 //! emtd3 tune     --tf "1/(s+1)^4" --method autotune --budget 10
 //! emtd3 tune     --tf "2/((30s+1)(8s+1))" --delay 6 --method pretrained --budget 3
 //! emtd3 identify --step-data bump.csv
@@ -13,6 +16,7 @@
 //! Gains are ideal-form, τI and τD in seconds (the integral is `Σ e Δt`). Every bad argument is
 //! one line on stderr naming the flag, and exit status 2.
 
+mod robust;
 mod tf_parse;
 
 // `println!` that ends quietly (status 0) when stdout is closed (`emtd3 step ... | head`)
@@ -194,12 +198,39 @@ enum Command {
         #[command(flatten)]
         gains: GainArgs,
     },
-    /// The ISE-optimal gains in the box (a grid, then Nelder–Mead).
+    /// The optimal gains in the box (a grid, then Nelder–Mead): setpoint ISE by default, or
+    /// any --objective under a robustness spec (--robustness, --ms, --mt, --gm, --pm, --mks),
+    /// with the margins of the answer.
     Optimum {
         #[command(flatten)]
         lp: LoopArgs,
-        /// Grid points (spread over the box), before the Nelder–Mead polish.
-        #[arg(long, default_value_t = 1_000_000, allow_negative_numbers = true)]
+        #[command(flatten)]
+        robust: robust::RobustArgs,
+        /// Grid points (spread over the box), before the Nelder–Mead polish [default: 1000000;
+        /// 200000 with an objective or a spec].
+        #[arg(long, allow_negative_numbers = true)]
+        grid_points: Option<usize>,
+    },
+    /// The loop's robustness margins with given gains: Ms, Mt, gain margin, phase margin, delay
+    /// margin, Mks, bandwidth, of the exact discrete loop.
+    Margins {
+        #[command(flatten)]
+        lp: LoopArgs,
+        #[command(flatten)]
+        gains: GainArgs,
+    },
+    /// The trade-off curve: the constrained optimum's objective for each Ms bound, the Pareto
+    /// front between performance and robustness.
+    Tradeoff {
+        #[command(flatten)]
+        lp: LoopArgs,
+        #[command(flatten)]
+        robust: robust::RobustArgs,
+        /// The Ms bounds.
+        #[arg(long, value_delimiter = ',', default_value = "1.2,1.4,1.6,1.8,2.0,2.2,2.4", value_name = "MS,MS,...")]
+        ms_values: Vec<f64>,
+        /// Grid points of each constrained optimum.
+        #[arg(long, default_value_t = 40_000, allow_negative_numbers = true)]
         grid_points: usize,
     },
     /// The reduced model and every classical rule that applies, with its ISE.
@@ -605,6 +636,28 @@ fn warn_edges(b: &GainBox, g: Gains) {
     }
 }
 
+/// The box, for the tables.
+fn box_line(b: &GainBox) -> String {
+    let (lo, hi) = (b.low(), b.high());
+    format!(
+        "box       Kp ∈ [{:.4}, {:.4}], τI ∈ [{:.4}, {:.4}] s, τD ∈ [{:.4}, {:.4}] s",
+        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+    )
+}
+
+/// A spinner on stderr while a search that reports no progress works (none with --json or
+/// when stderr is not a terminal).
+fn spinner(json: bool, message: String) -> indicatif::ProgressBar {
+    if !json && std::io::stderr().is_terminal() {
+        let s = indicatif::ProgressBar::new_spinner();
+        s.set_message(message);
+        s.enable_steady_tick(std::time::Duration::from_millis(100));
+        s
+    } else {
+        indicatif::ProgressBar::hidden()
+    }
+}
+
 /// The loop's sampling, for the tables.
 fn loop_line(lp: &ClosedLoop) -> String {
     let (dt, n) = (lp.dt(), lp.horizon());
@@ -707,7 +760,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Evaluate { lp: a, gains: g } => {
             let Run { mut lp, gains: g, traj, ise, diverged_at } = run_once(&a, &g, "evaluate")?;
             let m = Metrics::from_trajectory(&traj, lp.dt());
+            let margins = robust::margins_of(&lp, g);
             let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "iae": m.iae, "itae": m.itae,
+                           "margins": robust::margins_json(margins.as_ref()),
                            "overshoot": m.overshoot, "settling_time": m.settling_time, "diverged_at": diverged_at,
                            "dt": lp.dt(), "samples": lp.horizon()});
             print(a.json, v, || {
@@ -724,6 +779,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 out!("ITAE Σ t|e|     {:.6}", m.itae);
                 out!("overshoot       {:.2} %", 100.0 * m.overshoot);
                 out!("settling time   {}", m.settling_time.map_or("not settled".into(), |t| format!("{t:.2} s")));
+                out!("margins         {}", robust::margins_short(margins.as_ref()));
             });
             plot(&a, &mut lp, &[("gains", g)])
         }
@@ -740,44 +796,35 @@ fn run(cli: Cli) -> Result<(), Failure> {
             });
             plot(&a, &mut lp, &[("gains", g)])
         }
-        Command::Optimum { lp: a, grid_points } => {
+        Command::Optimum { lp: a, robust: r, grid_points } if r.given() => {
+            robust::constrained_optimum(&a, &r, grid_points)
+        }
+        Command::Optimum { lp: a, grid_points, .. } => {
+            let grid_points = grid_points.unwrap_or(1_000_000);
             let p = plant(&a)?;
             let mut lp = closed_loop(&a, &p)?;
             let b = gain_box(&a, &p)?;
             let start = Instant::now();
             let search = OptimumSearch { grid: Grid::Points(grid_points), ..OptimumSearch::default() };
-            // The grid search reports no progress: a spinner says it is working.
-            let spinner = if !a.json && std::io::stderr().is_terminal() {
-                let s = indicatif::ProgressBar::new_spinner();
-                s.set_message(format!("searching {grid_points} grid points"));
-                s.enable_steady_tick(std::time::Duration::from_millis(100));
-                s
-            } else {
-                indicatif::ProgressBar::hidden()
-            };
+            let spinner = spinner(a.json, format!("searching {grid_points} grid points"));
             let opt = find_optimum(&lp, &b, &search).or_else(|e| fail("--grid-points", grid_points, e));
             spinner.finish_and_clear();
             let opt = opt?;
             let seconds = start.elapsed().as_secs_f64();
             warn_edges(&b, opt.gains);
+            let m = robust::margins_of(&lp, opt.gains);
             let v = json!({"kp": opt.gains.kp(), "ti": opt.gains.ti(), "td": opt.gains.td(), "ise": opt.ise,
+                           "objective": {"kind": "ise", "value": opt.ise * lp.dt()},
+                           "margins": robust::margins_json(m.as_ref()),
                            "evaluations": opt.evaluations, "seconds": seconds, "grid_points": opt.grid_points,
                            "box": {"low": b.low(), "high": b.high()}, "at_box_edge": box_edges(&b, opt.gains),
                            "dt": lp.dt(), "samples": lp.horizon()});
             print(a.json, v, || {
-                let (lo, hi) = (b.low(), b.high());
                 out!("{}", loop_line(&lp));
-                out!(
-                    "box       Kp ∈ [{:.4}, {:.4}], τI ∈ [{:.4}, {:.4}] s, τD ∈ [{:.4}, {:.4}] s",
-                    lo[0],
-                    hi[0],
-                    lo[1],
-                    hi[1],
-                    lo[2],
-                    hi[2]
-                );
+                out!("{}", box_line(&b));
                 out!("optimum   {:.4}", opt.gains);
-                out!("ISE       {:.6}", opt.ise);
+                out!("ISE       {:.6}  (Σ e²; {:.6} as the integral Σ e² Δt)", opt.ise, opt.ise * lp.dt());
+                out!("margins   {}", robust::margins_short(m.as_ref()));
                 out!(
                     "{} closed-loop runs ({} grid points, most stopped early past the best ISE so far) in {seconds:.2} s",
                     opt.evaluations,
@@ -785,6 +832,24 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 );
             });
             plot(&a, &mut lp, &[("optimum", opt.gains)])
+        }
+        Command::Margins { lp: a, gains: g } => {
+            let Run { lp, gains: g, .. } = run_once(&a, &g, "margins")?;
+            let m = lp.margins(g).or_else(|e| fail("--tf", "", e))?;
+            print(
+                a.json,
+                json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "margins": robust::margins_json(Some(&m)),
+                                 "dt": lp.dt()}),
+                || {
+                    out!("{}", loop_line(&lp));
+                    out!("gains           {g:.4}");
+                    robust::print_margins(&m);
+                },
+            );
+            Ok(())
+        }
+        Command::Tradeoff { lp: a, robust: r, ms_values, grid_points } => {
+            robust::tradeoff(&a, &r, &ms_values, grid_points)
         }
         Command::Rules { lp: a } => {
             unused(
@@ -809,7 +874,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 match g {
                     Ok(g) => {
                         let ise = lp.ise_or_inf(g, &mut traj);
-                        rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise}));
+                        let m = robust::margins_of(&lp, g);
+                        rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,
+                                          "margins": robust::margins_json(m.as_ref())}));
                         named.push((rule.name(), g));
                     }
                     Err(e) => rules.push(json!({"name": rule.name(), "error": e.to_string()})),
@@ -873,14 +940,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
 
 /// The rules' table: name, gains and ISE, or the reason a rule does not apply.
 fn print_rules(rules: &[serde_json::Value]) {
-    out!("{:<16} {:>9} {:>9} {:>9} {:>12}", "rule", "Kp", "τI (s)", "τD (s)", "ISE");
+    out!("{:<16} {:>9} {:>9} {:>9} {:>12}  margins", "rule", "Kp", "τI (s)", "τD (s)", "ISE");
     for r in rules {
         let name = r["name"].as_str().unwrap_or("");
         match r.get("error") {
             Some(e) => out!("{name:<16} {}", e.as_str().unwrap_or("")),
             None => {
                 let v = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-                out!("{name:<16} {:>9.4} {:>9.4} {:>9.4} {:>12.6}", v("kp"), v("ti"), v("td"), v("ise"));
+                let margins = match &r["margins"] {
+                    serde_json::Value::Null => robust::margins_short(None),
+                    mj if mj["stable"] == false => "unstable loop".into(),
+                    mj => {
+                        let f = |k: &str, unit: &str| mj[k].as_f64().map_or("∞".into(), |x| format!("{x:.2}{unit}"));
+                        format!("Ms {}  GM {}  PM {}", f("ms", ""), f("gm", ""), f("pm", "°"))
+                    }
+                };
+                out!("{name:<16} {:>9.4} {:>9.4} {:>9.4} {:>12.6}  {margins}", v("kp"), v("ti"), v("td"), v("ise"));
             }
         }
     }
@@ -1183,12 +1258,15 @@ fn tune(
         warn_edges(&b, gains);
         box_edges(&b, gains)
     });
+    let m = robust::margins_of(&lp, gains);
     let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
+                   "margins": robust::margins_json(m.as_ref()),
                    "seconds": seconds, "at_box_edge": edges, "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
         out!("{}", loop_line(&lp));
         out!("{name}: {gains:.4}");
         out!("ISE {ise:.6} after {runs} closed-loop runs ({seconds:.2} s)");
+        out!("margins {}", robust::margins_short(m.as_ref()));
     });
     plot(a, &mut lp, &[(name, gains)])
 }

@@ -308,3 +308,77 @@ fn a_bump_test_with_a_bad_line_names_the_line() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--setpoint"), "flags identify does not use are refused");
     let _ = std::fs::remove_file(path);
 }
+
+/// `e^{−s}/(10s + 1)` sampled at 0.1 s: a plant the library's tests do not use.
+const LAG: [&str; 6] = ["--tf", "1/(10s+1)", "--delay", "1", "--dt", "0.1"];
+
+#[test]
+fn margins_equal_an_independent_computation_of_the_same_discrete_loop() {
+    let v = json(&[&["margins"][..], &LAG, &["--kp", "5", "--ti", "8", "--td", "0.4", "--json"]].concat());
+    let m = &v["margins"];
+    // scipy: the ZOH plant with its 10-sample delay and the discrete PID, on 10⁶ frequencies
+    // refined by bounded scalar searches.
+    for (key, want) in [("ms", 1.486839095233789), ("gm", 3.156426866092571), ("pm", 68.50834443939718)] {
+        let got = m[key].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-7 * want, "{key}: {got} against {want}");
+    }
+    assert_eq!(m["stable"], true);
+    for key in ["mt", "w180", "wc", "delay_margin", "mks", "bandwidth"] {
+        assert!(m[key].is_f64(), "margins lack {key}: {m}");
+    }
+}
+
+#[test]
+fn every_gains_row_carries_its_margins() {
+    let rules = json(&[&["rules"][..], &LAG, &["--json"]].concat());
+    for r in rules["rules"].as_array().unwrap() {
+        if r.get("error").is_none() {
+            assert!(r["margins"]["ms"].as_f64().unwrap() >= 1.0, "{r}");
+        }
+    }
+    let e = json(&[&["evaluate"][..], &LAG, &["--kp", "5", "--ti", "8", "--json"]].concat());
+    assert!(e["margins"]["pm"].as_f64().unwrap() > 0.0, "{e}");
+    let o = json(&[&["optimum"][..], &LAG, &["--grid-points", "4000", "--json"]].concat());
+    assert!(o["margins"]["ms"].as_f64().unwrap() > 1.0 && o["objective"]["kind"] == "ise", "{o}");
+}
+
+#[test]
+fn optimum_under_a_spec_meets_it_and_says_what_binds() {
+    let args = [&["optimum"][..], &LAG, &["--objective", "load", "--ms", "1.6", "--grid-points", "8000", "--json"]];
+    let v = json(&args.concat());
+    assert!(v["margins"]["ms"].as_f64().unwrap() <= 1.6 + 1e-9, "{v}");
+    assert_eq!(v["objective"]["kind"], "load");
+    assert!(v["objective"]["value"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["active"], serde_json::json!(["ms"]), "{v}");
+    // The same loop without the spec: better load rejection, a higher peak.
+    let free = json(&[&["optimum"][..], &LAG, &["--objective", "load", "--grid-points", "8000", "--json"]].concat());
+    assert!(free["objective"]["value"].as_f64() < v["objective"]["value"].as_f64(), "{free}");
+    assert!(free["margins"]["ms"].as_f64().unwrap() > 1.6, "{free}");
+}
+
+#[test]
+fn the_tradeoff_curve_falls_as_ms_loosens() {
+    let v =
+        json(&[&["tradeoff"][..], &LAG, &["--ms-values", "1.3,1.6,2.0", "--grid-points", "4000", "--json"]].concat());
+    let values: Vec<f64> =
+        v["curve"].as_array().unwrap().iter().map(|p| p["objective"]["value"].as_f64().unwrap()).collect();
+    assert!(values.windows(2).all(|w| w[1] <= w[0]), "{values:?}");
+}
+
+#[test]
+fn bad_robustness_arguments_name_their_flag() {
+    for (args, flag) in [
+        (&["--ms", "0.5"][..], "--ms"),
+        (&["--gm", "1"][..], "--gm"),
+        (&["--pm", "120"][..], "--pm"),
+        (&["--load", "2"][..], "--load"),
+        (&["--objective", "load", "--load", "0"][..], "--load"),
+        // Kp = 0 meets every spec (no feedback, S = 1): a box without it can meet none.
+        (&["--ms", "1.0001", "--box", "1:20,0:30,0:5", "--grid-points", "100"][..], "--robustness/--ms"),
+    ] {
+        let out = emtd3(&[&["optimum"][..], &LAG, args].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+}

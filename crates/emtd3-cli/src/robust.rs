@@ -1,0 +1,301 @@
+//! Robustness on the command line: the spec and objective flags, every gain's margins, and the
+//! `margins` and `tradeoff` commands.
+
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+use emtd3_lab::out;
+use pid_plant::{ClosedLoop, Gains, Margins};
+use pid_tune::{ConstrainedOptimum, ConstrainedSearch, Grid, Objective, Spec, TuneError, find_constrained_optimum};
+use serde_json::json;
+
+use crate::{Failure, LoopArgs, fail, num};
+
+/// What a search minimises (`--objective`).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ObjectiveKind {
+    /// Setpoint ISE, Σ e² Δt (the paper's).
+    Ise,
+    /// Setpoint IAE, Σ |e| Δt.
+    Iae,
+    /// Load-step IAE, Σ |e| Δt: a step load of --load at the plant input, the setpoint held.
+    Load,
+    /// Setpoint IAE plus load-step IAE.
+    Both,
+}
+
+/// A robustness preset (`--robustness`).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Preset {
+    /// Ms ≤ 1.4.
+    Robust,
+    /// Ms ≤ 1.6.
+    Balanced,
+    /// Ms ≤ 2.0.
+    Aggressive,
+    /// Stability only.
+    None,
+}
+
+/// The objective and the robustness spec of a search.
+#[derive(Args, Clone)]
+pub(crate) struct RobustArgs {
+    /// What to minimise [default: ise, the paper's; with a spec the search is constrained].
+    #[arg(long, value_enum)]
+    pub(crate) objective: Option<ObjectiveKind>,
+    /// The load step of --objective load|both, in actuator units [default: the steady input
+    /// the setpoint needs].
+    #[arg(long, value_name = "SIZE", allow_hyphen_values = true)]
+    pub(crate) load: Option<f64>,
+    /// A preset spec: robust (Ms ≤ 1.4), balanced (1.6), aggressive (2.0), none [default: none;
+    /// --ms, --mt, --gm, --pm, --mks add to it].
+    #[arg(long, value_enum)]
+    pub(crate) robustness: Option<Preset>,
+    /// Sensitivity peak bound, Ms = max |1/(1 + L)| ≤ MS.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) ms: Option<f64>,
+    /// Complementary sensitivity peak bound, Mt = max |L/(1 + L)| ≤ MT.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) mt: Option<f64>,
+    /// Gain margin ≥ GM.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) gm: Option<f64>,
+    /// Phase margin ≥ PM degrees.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) pm: Option<f64>,
+    /// Noise sensitivity peak bound, Mks = max |C/(1 + L)| ≤ MKS (actuator units per unit of y).
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) mks: Option<f64>,
+}
+
+impl RobustArgs {
+    /// Whether anything of the spec or the objective was given.
+    pub(crate) fn given(&self) -> bool {
+        self.objective.is_some()
+            || self.load.is_some()
+            || self.robustness.is_some()
+            || [self.ms, self.mt, self.gm, self.pm, self.mks].iter().any(Option::is_some)
+    }
+
+    /// The spec: the preset, then each bound given.
+    pub(crate) fn spec(&self) -> Result<Spec, Failure> {
+        let mut s = match self.robustness.unwrap_or(Preset::None) {
+            Preset::Robust => Spec::robust(),
+            Preset::Balanced => Spec::balanced(),
+            Preset::Aggressive => Spec::aggressive(),
+            Preset::None => Spec::none(),
+        };
+        let flag = |name: &'static str, v: f64, r: pid_tune::Result<Spec>| r.or_else(|e| fail(name, num(v), e));
+        if let Some(v) = self.ms {
+            s = flag("--ms", v, s.with_ms(v))?;
+        }
+        if let Some(v) = self.mt {
+            s = flag("--mt", v, s.with_mt(v))?;
+        }
+        if let Some(v) = self.gm {
+            s = flag("--gm", v, s.with_gm(v))?;
+        }
+        if let Some(v) = self.pm {
+            s = flag("--pm", v, s.with_pm(v))?;
+        }
+        if let Some(v) = self.mks {
+            s = flag("--mks", v, s.with_mks(v))?;
+        }
+        Ok(s)
+    }
+
+    /// The objective, its load step `default_load` unless --load gives one.
+    pub(crate) fn objective(&self, default_load: f64) -> Result<Objective, Failure> {
+        let kind = self.objective.unwrap_or(ObjectiveKind::Ise);
+        let load = self.load.unwrap_or(default_load);
+        if self.load.is_some() && !matches!(kind, ObjectiveKind::Load | ObjectiveKind::Both) {
+            return fail("--load", num(load), "is the load step of --objective load or both; add one of them");
+        }
+        let o = match kind {
+            ObjectiveKind::Ise => Objective::Ise,
+            ObjectiveKind::Iae => Objective::Iae,
+            ObjectiveKind::Load => Objective::Load { size: load },
+            ObjectiveKind::Both => Objective::Both { load },
+        };
+        o.validate().or_else(|e| fail("--load", num(load), e))?;
+        Ok(o)
+    }
+}
+
+/// The margins of `g` on `lp`, `None` where the plant has no linear model.
+pub(crate) fn margins_of(lp: &ClosedLoop, g: Gains) -> Option<Margins> {
+    lp.margins(g).ok()
+}
+
+/// The margins as JSON: `{"stable", "ms", "mt", "gm", "w180", "pm", "wc", "delay_margin", "mks",
+/// "bandwidth"}`, null where a margin does not exist.
+pub(crate) fn margins_json(m: Option<&Margins>) -> serde_json::Value {
+    m.map_or(serde_json::Value::Null, |m| serde_json::to_value(m).unwrap_or(serde_json::Value::Null))
+}
+
+/// `Ms 1.52  GM 3.1  PM 61°` (or `unstable`), for a table row.
+pub(crate) fn margins_short(m: Option<&Margins>) -> String {
+    match m {
+        None => "margins n/a".into(),
+        Some(m) if !m.stable => "unstable loop".into(),
+        Some(m) => {
+            let opt = |v: Option<f64>, unit: &str| v.map_or("∞".into(), |v| format!("{v:.2}{unit}"));
+            format!("Ms {:.3}  GM {}  PM {}", m.ms, opt(m.gm, ""), opt(m.pm, "°"))
+        }
+    }
+}
+
+/// Every margin, one per line.
+pub(crate) fn print_margins(m: &Margins) {
+    let opt = |v: Option<f64>, unit: &str| v.map_or("none".into(), |v| format!("{v:.4}{unit}"));
+    out!("stable          {}", if m.stable { "yes" } else { "NO: the closed loop is unstable" });
+    out!("Ms  max |S|     {:.4}", m.ms);
+    out!("Mt  max |T|     {:.4}", m.mt);
+    out!("gain margin     {}  at ω180 {}", opt(m.gm, ""), opt(m.w180, " rad/s"));
+    out!("phase margin    {}  at ωc {}", opt(m.pm, "°"), opt(m.wc, " rad/s"));
+    out!("delay margin    {}", opt(m.delay_margin, " s"));
+    out!("Mks max |C S|   {:.4}", m.mks);
+    out!("bandwidth       {}", opt(m.bandwidth, " rad/s"));
+}
+
+/// A constrained optimum as JSON.
+pub(crate) fn optimum_json(o: &ConstrainedOptimum, objective: Objective, spec: Spec) -> serde_json::Value {
+    json!({"kp": o.gains.kp(), "ti": o.gains.ti(), "td": o.gains.td(),
+           "objective": {"kind": objective.name(), "value": o.value, "load": objective.load()},
+           "spec": spec, "margins": margins_json(Some(&o.margins)), "active": o.active,
+           "evaluations": o.evaluations, "margin_evaluations": o.margin_evaluations,
+           "grid_points": o.grid_points})
+}
+
+/// The default load step: the steady input the setpoint needs (`u₁`, the actuator rule's unit).
+fn default_load(a: &LoopArgs, p: &crate::Plant) -> f64 {
+    crate::steady_input(p, a.setpoint.unwrap_or(1.0))
+}
+
+/// Why a constrained search failed, as the flag to change.
+fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, Failure> {
+    match e {
+        TuneError::SpecInfeasible { .. } => {
+            fail("--robustness/--ms/--mt/--gm/--pm/--mks", spec, format!("{e} (--box)"))
+        }
+        e => fail("--grid-points", grid_points, e),
+    }
+}
+
+/// `emtd3 optimum` with an objective or a spec.
+pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Option<usize>) -> Result<(), Failure> {
+    let grid_points = grid_points.unwrap_or(200_000);
+    let p = crate::plant(a)?;
+    let mut lp = crate::closed_loop(a, &p)?;
+    let b = crate::gain_box(a, &p)?;
+    let (spec, objective) = (r.spec()?, r.objective(default_load(a, &p))?);
+    let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
+    let start = Instant::now();
+    let spinner = crate::spinner(a.json, format!("searching {grid_points} grid points under {spec}"));
+    let opt = find_constrained_optimum(&lp, &b, &search);
+    spinner.finish_and_clear();
+    let opt = opt.or_else(|e| search_failure(spec, grid_points, e))?;
+    let seconds = start.elapsed().as_secs_f64();
+    if opt.gains.kp() == 0.0 {
+        eprintln!("warning: the best gains under {spec} are Kp = 0, no control at all: loosen the spec or widen --box");
+    } else {
+        crate::warn_edges(&b, opt.gains);
+    }
+    let mut v = optimum_json(&opt, objective, spec);
+    v["seconds"] = json!(seconds);
+    v["box"] = json!({"low": b.low(), "high": b.high()});
+    v["at_box_edge"] = json!(crate::box_edges(&b, opt.gains));
+    v["dt"] = json!(lp.dt());
+    v["samples"] = json!(lp.horizon());
+    crate::print(a.json, v, || {
+        out!("{}", crate::loop_line(&lp));
+        out!("{}", crate::box_line(&b));
+        out!("spec      {spec}");
+        out!("optimum   {:.4}", opt.gains);
+        out!("{:<9} {:.6}  (integral, × Δt)", objective.name(), opt.value);
+        out!("margins   {}", margins_short(Some(&opt.margins)));
+        if !opt.active.is_empty() {
+            out!("active    {}", opt.active.join(", "));
+        }
+        out!(
+            "{} closed-loop runs ({} grid points), {} margins refined, in {seconds:.2} s",
+            opt.evaluations,
+            opt.grid_points,
+            opt.margin_evaluations
+        );
+    });
+    crate::plot(a, &mut lp, &[("optimum", opt.gains)])
+}
+
+/// `emtd3 tradeoff`.
+pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_points: usize) -> Result<(), Failure> {
+    if r.ms.is_some() || r.robustness.is_some() {
+        return fail(
+            if r.ms.is_some() { "--ms" } else { "--robustness" },
+            "",
+            "the curve sets Ms itself; give its bounds with --ms-values",
+        );
+    }
+    if ms_values.is_empty() || ms_values.len() > 64 {
+        return fail("--ms-values", ms_values.len(), "from 1 to 64 Ms bounds");
+    }
+    let p = crate::plant(a)?;
+    let lp = crate::closed_loop(a, &p)?;
+    let b = crate::gain_box(a, &p)?;
+    let (spec, objective) = (r.spec()?, r.objective(default_load(a, &p))?);
+    for &ms in ms_values {
+        spec.with_ms(ms).or_else(|e| fail("--ms-values", num(ms), e))?;
+    }
+    let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
+    let spinner =
+        crate::spinner(a.json, format!("{} constrained optima of {grid_points} grid points", ms_values.len()));
+    let curve = pid_tune::tradeoff(&lp, &b, &search, ms_values);
+    spinner.finish_and_clear();
+    let curve = curve.or_else(|e| search_failure(spec, grid_points, e))?;
+    let rows: Vec<serde_json::Value> = curve
+        .iter()
+        .map(|pt| match &pt.optimum {
+            Some(o) => {
+                let mut v = optimum_json(o, objective, spec.with_ms(pt.ms_bound).unwrap_or(spec));
+                v["ms_bound"] = json!(pt.ms_bound);
+                v
+            }
+            None => json!({"ms_bound": pt.ms_bound, "error": "no grid point meets the spec"}),
+        })
+        .collect();
+    crate::print(a.json, json!({"objective": objective.name(), "curve": rows, "dt": lp.dt()}), || {
+        out!("{}", crate::loop_line(&lp));
+        out!("objective {objective}");
+        out!(
+            "{:>8} {:>12} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7}",
+            "Ms ≤",
+            "objective",
+            "Kp",
+            "τI (s)",
+            "τD (s)",
+            "Ms",
+            "GM",
+            "PM"
+        );
+        for pt in &curve {
+            match &pt.optimum {
+                Some(o) => {
+                    let m = &o.margins;
+                    out!(
+                        "{:>8.2} {:>12.6} {:>9.4} {:>9.4} {:>9.4} {:>7.3} {:>7} {:>7}",
+                        pt.ms_bound,
+                        o.value,
+                        o.gains.kp(),
+                        o.gains.ti(),
+                        o.gains.td(),
+                        m.ms,
+                        m.gm.map_or("∞".into(), |v| format!("{v:.2}")),
+                        m.pm.map_or("∞".into(), |v| format!("{v:.1}°"))
+                    );
+                }
+                None => out!("{:>8.2} no grid point meets it", pt.ms_bound),
+            }
+        }
+    });
+    Ok(())
+}
