@@ -11,8 +11,8 @@
 
 use emtd3::{TuneConfig, tune};
 use pid_plant::{
-    AntiWindup, ClosedLoop, DelayRounding, DiscretePlant, Discretisation, Disturbance, DisturbanceInput, GainBox,
-    IntegralSum, PidOptions, Profile, Saturation, Trajectory, TransferFunction,
+    AntiWindup, ClosedLoop, DelayRounding, DerivativeFilter, DiscretePlant, Discretisation, Disturbance,
+    DisturbanceInput, GainBox, IntegralSum, PidOptions, Profile, Saturation, Trajectory, TransferFunction,
 };
 use pid_tune::{OptimumSearch, find_optimum, tuning};
 
@@ -26,7 +26,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let plant = TransferFunction::new(&[2.0], &[24.0, 35.0, 12.0, 1.0])?.with_dead_time(4.0)?;
     let discrete = DiscretePlant::new(&plant, 0.5, Discretisation::Zoh, DelayRounding::Exact)?;
     let options = PidOptions {
-        derivative_filter: Some(0.5),
+        derivative_filter: Some(DerivativeFilter::Time(0.5)),
         anti_windup: AntiWindup::BackCalculation { tracking_time: 5.0 },
         integral: IntegralSum::Rectangle,
         ..PidOptions::default()

@@ -373,7 +373,7 @@ struct Lanes {
     kp: [f64; LANES],
     ki: [f64; LANES],
     kd_gain: [f64; LANES],
-    filter_a: f64,
+    filter_a: [f64; LANES],
     /// No derivative filter, and no lane's `Kd/Δt · Δe` can overflow while its output stays
     /// within [`DIVERGENCE_BOUND`]: then the scalar loop's `0 · D_{n−1}` is always a zero, and
     /// the derivative term is `Kd/Δt · Δe` alone, up to the sample where the scalar run
@@ -393,7 +393,8 @@ impl Lanes {
         // Up to the divergence |y| ≤ B at every sample, so |Δe| ≤ 2 (B + max |r|) and
         // |Δy| ≤ 2B.
         let delta_max = 2.0 * (DIVERGENCE_BOUND + lp.setpoint().max_abs());
-        let plain_derivative = filter_a == 0.0 && kd_gain.iter().all(|k| (k.abs() * delta_max).is_finite());
+        let plain_derivative =
+            filter_a.iter().all(|&a| a == 0.0) && kd_gain.iter().all(|k| (k.abs() * delta_max).is_finite());
         Self { kp, ki, kd_gain, filter_a, plain_derivative }
     }
 }
@@ -428,7 +429,7 @@ fn run<S: pulp::Simd, const N: usize, const LAST: bool, const MEAS: bool, const 
         kp: V::load(&lanes.kp),
         ki: V::load(&lanes.ki),
         kd_gain: V::load(&lanes.kd_gain),
-        filter_a: V::splat(s, lanes.filter_a),
+        filter_a: V::load(&lanes.filter_a),
         plain_derivative: lanes.plain_derivative,
         integral: zero,
         derivative: zero,
@@ -628,7 +629,7 @@ mod tests {
     use super::*;
     use crate::closed_loop::{Disturbance, Profile, Trajectory};
     use crate::discrete::{DelayRounding, Discretisation};
-    use crate::pid::{IntegralSum, PidOptions};
+    use crate::pid::{DerivativeFilter, IntegralSum, PidOptions};
     use crate::saturation::Saturation;
     use crate::tf::TransferFunction;
 
@@ -701,10 +702,18 @@ mod tests {
         let options = [
             PidOptions::default(),
             PidOptions::paper(),
-            PidOptions { derivative_on: DerivativeOn::Measurement, derivative_filter: Some(0.7), ..Default::default() },
+            PidOptions {
+                derivative_on: DerivativeOn::Measurement,
+                derivative_filter: Some(DerivativeFilter::Time(0.7)),
+                ..Default::default()
+            },
             PidOptions { anti_windup: AntiWindup::Conditional, integral: IntegralSum::PlainSum, ..Default::default() },
             PidOptions { anti_windup: AntiWindup::BackCalculation { tracking_time: 3.0 }, ..Default::default() },
-            PidOptions { derivative_filter: Some(0.4), anti_windup: AntiWindup::Conditional, ..Default::default() },
+            PidOptions {
+                derivative_filter: Some(DerivativeFilter::Ratio(4.0)),
+                anti_windup: AntiWindup::Conditional,
+                ..Default::default()
+            },
             PidOptions {
                 derivative_on: DerivativeOn::Measurement,
                 anti_windup: AntiWindup::Conditional,
@@ -712,7 +721,7 @@ mod tests {
             },
             PidOptions {
                 derivative_on: DerivativeOn::Measurement,
-                derivative_filter: Some(2.0),
+                derivative_filter: Some(DerivativeFilter::Time(2.0)),
                 anti_windup: AntiWindup::BackCalculation { tracking_time: 0.7 },
                 ..Default::default()
             },

@@ -127,7 +127,7 @@ struct Controller {
 
 impl Controller {
     fn new(gains: Gains, options: &PidOptions, dt: f64) -> Self {
-        let ([[kp], [ki], [kd]], a) = Pid::coefficients_of(&[gains], options, dt);
+        let ([[kp], [ki], [kd]], [a]) = Pid::coefficients_of(&[gains], options, dt);
         Self { kp, ki, kd, a }
     }
 

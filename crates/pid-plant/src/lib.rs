@@ -83,7 +83,7 @@ pub use frequency::{
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::Gains;
 pub use metrics::Metrics;
-pub use pid::{AntiWindup, DerivativeOn, IntegralSum, Pid, PidOptions};
+pub use pid::{AntiWindup, DerivativeFilter, DerivativeOn, IntegralSum, Pid, PidOptions};
 pub use plant::{Feedback, MeasurementNoise, Plant};
 pub use saturation::Saturation;
 pub use tf::{StateSpace, TransferFunction, modulus};

@@ -28,6 +28,32 @@ pub enum IntegralSum {
     Rectangle,
 }
 
+/// The derivative's first-order filter `T_f`: a fixed time constant, or a fraction of `τD`.
+///
+/// ```
+/// use pid_plant::DerivativeFilter;
+/// assert_eq!(DerivativeFilter::Time(0.5).time_constant(2.0), 0.5);
+/// assert_eq!(DerivativeFilter::Ratio(10.0).time_constant(2.0), 0.2); // T_f = τD/N
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum DerivativeFilter {
+    /// `T_f` in seconds, whatever the gains.
+    Time(f64),
+    /// `T_f = τD/N` with this `N` (industrial controllers use 5 to 20, most often 8 or 10): the
+    /// derivative's high-frequency gain is `N Kp` for any `τD`.
+    Ratio(f64),
+}
+
+impl DerivativeFilter {
+    /// `T_f` in seconds for a derivative time `td`.
+    pub fn time_constant(&self, td: f64) -> f64 {
+        match *self {
+            DerivativeFilter::Time(tf) => tf,
+            DerivativeFilter::Ratio(n) => td / n,
+        }
+    }
+}
+
 /// Anti-windup strategy.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub enum AntiWindup {
@@ -55,10 +81,10 @@ pub enum AntiWindup {
 /// exactly, with its plain sum.
 ///
 /// ```
-/// use pid_plant::{AntiWindup, DerivativeOn, PidOptions};
+/// use pid_plant::{AntiWindup, DerivativeFilter, DerivativeOn, PidOptions};
 /// let opts = PidOptions {
 ///     derivative_on: DerivativeOn::Measurement,
-///     derivative_filter: Some(0.5),
+///     derivative_filter: Some(DerivativeFilter::Time(0.5)),
 ///     anti_windup: AntiWindup::BackCalculation { tracking_time: 2.0 },
 ///     ..PidOptions::default()
 /// };
@@ -68,8 +94,8 @@ pub enum AntiWindup {
 pub struct PidOptions {
     /// Derivative on error (paper) or on measurement.
     pub derivative_on: DerivativeOn,
-    /// First-order derivative filter time constant `T_f > 0` in seconds (`None`: unfiltered).
-    pub derivative_filter: Option<f64>,
+    /// The derivative's first-order filter (`None`: unfiltered).
+    pub derivative_filter: Option<DerivativeFilter>,
     /// Anti-windup strategy.
     pub anti_windup: AntiWindup,
     /// Integral scaling.
@@ -90,14 +116,22 @@ impl PidOptions {
 
     /// Checks the filter and tracking time constants.
     pub fn validate(&self) -> Result<()> {
-        if let Some(tf) = self.derivative_filter
-            && !(tf.is_finite() && tf > 0.0)
-        {
-            return Err(PlantError::InvalidParameter {
-                name: "derivative_filter",
-                value: tf,
-                expected: "a time constant > 0",
-            });
+        match self.derivative_filter {
+            Some(DerivativeFilter::Time(tf)) if !(tf.is_finite() && tf > 0.0) => {
+                return Err(PlantError::InvalidParameter {
+                    name: "derivative_filter",
+                    value: tf,
+                    expected: "a time constant > 0",
+                });
+            }
+            Some(DerivativeFilter::Ratio(n)) if !(n.is_finite() && n > 0.0) => {
+                return Err(PlantError::InvalidParameter {
+                    name: "derivative_filter",
+                    value: n,
+                    expected: "a ratio N > 0 (T_f = τD/N)",
+                });
+            }
+            _ => {}
         }
         if let AntiWindup::BackCalculation { tracking_time } = self.anti_windup
             && !(tracking_time.is_finite() && tracking_time > 0.0)
@@ -146,7 +180,8 @@ impl PidOptions {
 /// ```text
 /// P_n = Kp e_n
 /// I_n = I_{n−1} + Ki' e_n            (Ki' = Ki, or Ki Δt with IntegralSum::Rectangle)
-/// D_n = a D_{n−1} + Kd (1 − a) Δe_n / Δt,   a = T_f/(T_f + Δt)   (a = 0 unfiltered)
+/// D_n = a D_{n−1} + Kd (1 − a) Δe_n / Δt,   a = T_f/(T_f + Δt)   (a = 0 unfiltered;
+///                                             T_f fixed, or τD/N)
 /// u_n = sat(P_n + I_n + D_n)
 /// ```
 ///
@@ -189,7 +224,7 @@ impl Pid {
                 expected: "actuator limits for conditional integration or back-calculation",
             });
         }
-        let ([[kp], [ki], [kd_gain]], filter_a) = Self::coefficients_of(&[gains], &options, dt);
+        let ([[kp], [ki], [kd_gain]], [filter_a]) = Self::coefficients_of(&[gains], &options, dt);
         Ok(Self {
             kp,
             ki,
@@ -205,7 +240,7 @@ impl Pid {
         })
     }
 
-    /// `([Kp, Ki (per sample), Kd/Δt after the filter], the filter's pole)` of `L` controllers whose
+    /// `([Kp, Ki (per sample), Kd/Δt after the filter], each one's filter pole)` of `L` controllers whose
     /// `options` and `dt` [`Pid::new`] has accepted: a scalar controller's very numbers (it is
     /// `L = 1`), and what the batched loop runs in its lanes, computed lane-wise (vectorised).
     #[inline(always)]
@@ -213,7 +248,7 @@ impl Pid {
         gains: &[Gains; L],
         options: &PidOptions,
         dt: f64,
-    ) -> ([[f64; L]; 3], f64) {
+    ) -> ([[f64; L]; 3], [f64; L]) {
         let kp: [f64; L] = core::array::from_fn(|l| gains[l].kp());
         let mut ki: [f64; L] = core::array::from_fn(|l| gains[l].ki());
         let kd: [f64; L] = core::array::from_fn(|l| gains[l].kd());
@@ -222,8 +257,14 @@ impl Pid {
                 *k *= dt;
             }
         }
-        let filter_a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
-        let kd_gain = core::array::from_fn(|l| (1.0 - filter_a) * kd[l] / dt);
+        let filter_a: [f64; L] = core::array::from_fn(|l| match options.derivative_filter {
+            None => 0.0,
+            Some(f) => {
+                let tf = f.time_constant(gains[l].td());
+                tf / (tf + dt)
+            }
+        });
+        let kd_gain = core::array::from_fn(|l| (1.0 - filter_a[l]) * kd[l] / dt);
         ([kp, ki, kd_gain], filter_a)
     }
 

@@ -59,11 +59,29 @@ fn derivative_on_measurement_has_no_kick_and_filter_smooths() {
     assert_eq!(on_meas.update(1.0, 0.0) - 1.0, 0.0);
     assert_eq!(on_meas.update(1.0, 0.5) - 0.5, -0.5);
     // Filtered: D_n = a D_{n−1} + (1 − a) Kd Δe/Δt with a = T_f/(T_f + Δt).
-    let opts = PidOptions { derivative_filter: Some(3.0), ..PidOptions::default() };
+    let opts = PidOptions { derivative_filter: Some(DerivativeFilter::Time(3.0)), ..PidOptions::default() };
     let mut filtered = Pid::new(g, opts, 1.0, None).unwrap();
     assert_relative_eq!(filtered.update(1.0, 0.0) - 1.0, 0.25);
     assert_relative_eq!(filtered.update(1.0, 0.0) - 1.0, 0.75 * 0.25);
     assert_eq!(on_error.integral(), 0.0);
+}
+
+#[test]
+fn a_filter_as_a_ratio_is_the_filter_of_its_time_constant() {
+    // T_f = τD/N: N = 4 with τD = 2 s is T_f = 0.5 s, the same controller bit for bit.
+    let g = Gains::new(1.5, 3.0, 2.0).unwrap();
+    let of = |f| PidOptions { derivative_filter: Some(f), ..PidOptions::default() };
+    let mut ratio = Pid::new(g, of(DerivativeFilter::Ratio(4.0)), 0.1, None).unwrap();
+    let mut time = Pid::new(g, of(DerivativeFilter::Time(0.5)), 0.1, None).unwrap();
+    for n in 0..50 {
+        let y = (n as f64 * 0.37).sin();
+        assert_eq!(ratio.update(1.0, y).to_bits(), time.update(1.0, y).to_bits());
+    }
+    // Without a derivative time there is nothing to filter: the PI controller itself.
+    let pi = Gains::new(1.5, 3.0, 0.0).unwrap();
+    let mut ratio = Pid::new(pi, of(DerivativeFilter::Ratio(10.0)), 0.1, None).unwrap();
+    let mut plain = Pid::new(pi, PidOptions::default(), 0.1, None).unwrap();
+    assert_eq!(ratio.update(1.0, 0.2), plain.update(1.0, 0.2));
 }
 
 #[test]

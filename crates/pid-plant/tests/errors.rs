@@ -65,8 +65,10 @@ fn controller_errors() {
     // Deserialisation validates: a hand-edited file cannot smuggle in τI = 0.
     let err = serde_json::from_str::<Gains>(r#"{"kp": 1.0, "ti": 0.0, "td": 0.0}"#).unwrap_err();
     assert!(err.to_string().contains("integral time"), "{err}");
-    let opts = PidOptions { derivative_filter: Some(0.0), ..PidOptions::default() };
-    assert!(matches!(opts.validate(), Err(PlantError::InvalidParameter { name: "derivative_filter", .. })));
+    for f in [DerivativeFilter::Time(0.0), DerivativeFilter::Ratio(0.0), DerivativeFilter::Ratio(f64::NAN)] {
+        let opts = PidOptions { derivative_filter: Some(f), ..PidOptions::default() };
+        assert!(matches!(opts.validate(), Err(PlantError::InvalidParameter { name: "derivative_filter", .. })));
+    }
     let opts = PidOptions { anti_windup: AntiWindup::BackCalculation { tracking_time: -1.0 }, ..PidOptions::default() };
     assert!(matches!(opts.validate(), Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
     let opts = PidOptions { anti_windup: AntiWindup::Conditional, ..PidOptions::default() };

@@ -79,13 +79,20 @@ fn margins_match_a_hand_derived_discretisation_for_every_linear_option() {
     for options in [
         PidOptions::default(),
         PidOptions::paper(),
-        PidOptions { derivative_filter: Some(0.09), ..PidOptions::default() },
-        PidOptions { derivative_on: DerivativeOn::Measurement, derivative_filter: Some(0.3), ..PidOptions::default() },
+        PidOptions { derivative_filter: Some(DerivativeFilter::Time(0.09)), ..PidOptions::default() },
+        PidOptions {
+            derivative_on: DerivativeOn::Measurement,
+            derivative_filter: Some(DerivativeFilter::Ratio(1.5)),
+            ..PidOptions::default()
+        },
     ] {
         let m = fr.margins(gains, &options);
         // The controller by hand: Kp + Ki'/(1 − z⁻¹) + Kd'(1 − z⁻¹)/(1 − a z⁻¹).
         let ki = gains.ki() * if options.integral == IntegralSum::Rectangle { dt } else { 1.0 };
-        let a = options.derivative_filter.map_or(0.0, |tf| tf / (tf + dt));
+        let a = options.derivative_filter.map_or(0.0, |f| {
+            let tf = f.time_constant(gains.td());
+            tf / (tf + dt)
+        });
         let kd = (1.0 - a) * gains.kd() / dt;
         let l = |th: f64| {
             let zinv = Complex64::from_polar(1.0, -th);
@@ -163,7 +170,7 @@ proptest! {
         };
         prop_assume!(plant.delay_samples() < 120);
         let gains = Gains::new(kp, ti, td).unwrap();
-        let options = PidOptions { derivative_filter: filter, ..PidOptions::default() };
+        let options = PidOptions { derivative_filter: filter.map(DerivativeFilter::Time), ..PidOptions::default() };
         let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
         let m = fr.margins(gains, &options);
         let poles = closed_loop_poles(&plant, gains, &options).unwrap();
@@ -182,7 +189,7 @@ proptest! {
         let dt = (t1 / 20.0).min(0.5);
         let plant = sopdt(k, t1, r * t1, theta, dt);
         let coarse = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
-        let options = PidOptions { derivative_filter: Some(td.max(dt) / 10.0), ..PidOptions::default() };
+        let options = PidOptions { derivative_filter: Some(DerivativeFilter::Time(td.max(dt) / 10.0)), ..PidOptions::default() };
         // A gain below the P controller's ultimate gain keeps most loops stable.
         let g1 = Gains::new(1.0, ti, td).unwrap();
         let ku = coarse.margins(g1, &options).gm.unwrap_or(10.0);
@@ -226,7 +233,7 @@ proptest! {
         let dt = (t1 / 20.0).min(0.5);
         let plant = sopdt(k, t1, r * t1, theta, dt);
         let fr = FrequencyResponse::of(&plant, 500).unwrap();
-        let options = PidOptions { derivative_filter: filter, ..PidOptions::default() };
+        let options = PidOptions { derivative_filter: filter.map(DerivativeFilter::Time), ..PidOptions::default() };
         let gains = Gains::new(kp, ti, td).unwrap();
         let bounds = PeakBounds { ms, mt: mt.unwrap_or(f64::INFINITY), mks: mks.unwrap_or(f64::INFINITY) };
         let grid = fr.loop_response(gains, &options);

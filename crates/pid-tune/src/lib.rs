@@ -61,6 +61,6 @@ pub use optimum::{
     find_optimum, nelder_mead,
 };
 pub use robust::{
-    ConstrainedOptimum, ConstrainedSearch, Evaluator, Objective, Spec, TradeoffPoint, find_constrained_optimum,
-    tradeoff,
+    ConstrainedOptimum, ConstrainedSearch, Evaluator, MsTunedSimc, Objective, Spec, TradeoffPoint,
+    find_constrained_optimum, simc_for_ms, tradeoff,
 };

@@ -817,6 +817,78 @@ fn nelder_mead_on_cheap_test<P: Plant + Clone>(
     Ok((None, runs, checks))
 }
 
+/// SIMC with its closed-loop time constant `τc` chosen to meet an `Ms` bound: the "Ms-tuned
+/// SIMC" (Skogestad's rule, with `τc` the one tuning knob it has).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MsTunedSimc {
+    /// The gains.
+    pub gains: Gains,
+    /// The `τc` that gives them, seconds.
+    pub tau_c: f64,
+    /// Their margins on the loop.
+    pub margins: Margins,
+}
+
+/// SIMC's gains for `model` ([`crate::tuning::Rule::Simc`]) with the smallest `τc` whose loop
+/// `lp` is stable with `Ms ≤ ms`: a bisection on `log τc` between `10⁻³ θ` and `30 (θ + T)`
+/// (`T` the model's time scale), to `Ms` within `10⁻⁴` of the bound where the bound is active.
+/// The margins are `lp`'s, the exact discrete loop, whatever the model the rule reads.
+///
+/// Errors: the rule's own (a model outside it); [`TuneError::InvalidParameter`] (`"ms"`) for an
+/// `ms` below 1 or not finite, or one that even the slowest `τc` misses.
+///
+/// ```
+/// use pid_plant::paper;
+/// use pid_tune::simc_for_ms;
+/// let lp = paper::closed_loop()?;
+/// let s = simc_for_ms(&lp, &paper::plant()?, 1.4)?;
+/// assert!(s.margins.stable && (s.margins.ms - 1.4).abs() < 0.01);
+/// # Ok::<(), pid_tune::TuneError>(())
+/// ```
+pub fn simc_for_ms<P: Plant>(lp: &ClosedLoop<P>, model: &pid_plant::TransferFunction, ms: f64) -> Result<MsTunedSimc> {
+    let spec = Spec::none().with_ms(ms)?;
+    let fr = lp.frequency_response(DEFAULT_FREQUENCY_POINTS)?;
+    let options = lp.options();
+    let scale = crate::benchmark::time_scale(model);
+    let theta = model.dead_time();
+    let at = |tau_c: f64| -> Result<(Gains, Margins)> {
+        let g = crate::tuning::Rule::Simc { tau_c: Some(tau_c) }.gains(model)?;
+        Ok((g, fr.margins(g, &options)))
+    };
+    // The slowest τc keeps the loop's crossover well inside the frequency grid.
+    let (mut lo, mut hi) = ((theta.max(scale * 1e-3)) * 1e-3, 30.0 * (theta + scale));
+    let (g_hi, m_hi) = at(hi)?;
+    if !spec.satisfied_by(&m_hi) {
+        return Err(TuneError::InvalidParameter {
+            name: "ms",
+            value: ms,
+            expected: "an Ms bound that SIMC meets with some τc up to 30 (θ + T)",
+        });
+    }
+    let (g_lo, m_lo) = at(lo)?;
+    if spec.satisfied_by(&m_lo) {
+        return Ok(MsTunedSimc { gains: g_lo, tau_c: lo, margins: m_lo });
+    }
+    let mut best = MsTunedSimc { gains: g_hi, tau_c: hi, margins: m_hi };
+    for _ in 0..100 {
+        let mid = (lo * hi).sqrt();
+        let (g, m) = at(mid)?;
+        if spec.satisfied_by(&m) {
+            hi = mid;
+            best = MsTunedSimc { gains: g, tau_c: mid, margins: m };
+            if ms - m.ms < 1e-4 {
+                break;
+            }
+        } else {
+            lo = mid;
+        }
+        if hi / lo < 1.0 + 1e-12 {
+            break;
+        }
+    }
+    Ok(best)
+}
+
 /// One point of a trade-off curve: the constrained optimum at one `Ms` bound.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TradeoffPoint {

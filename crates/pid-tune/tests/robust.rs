@@ -175,3 +175,29 @@ fn the_tradeoff_curve_never_rises_as_the_bound_loosens() {
     }
     assert!(values[0] > values[4], "a tighter bound costs something here: {values:?}");
 }
+
+#[test]
+fn ms_tuned_simc_meets_its_ms_within_a_hundredth_on_the_batch() {
+    for p in pid_tune::benchmark::batch().unwrap().iter().step_by(3) {
+        let (lp, _) = p.setup().unwrap();
+        let model = if p.plant.dead_time() > 0.0 {
+            p.plant.clone()
+        } else {
+            p.plant.clone().with_dead_time(lp.dt() / 2.0).unwrap()
+        };
+        for ms in [1.4, 1.6, 2.0] {
+            let s = match pid_tune::simc_for_ms(&lp, &model, ms) {
+                Ok(s) => s,
+                // Outside SIMC's models (the batch has a few): the rule's own error.
+                Err(TuneError::NotReducible { .. }) => continue,
+                Err(e) => panic!("{}: {e}", p.name),
+            };
+            assert!(s.margins.stable && s.margins.ms <= ms, "{}: {:?}", p.name, s.margins);
+            // Either the bound is met within 0.01, or τc is at its fastest and the loop below it.
+            assert!(ms - s.margins.ms < 0.01 || s.tau_c < 1e-2 * model.dead_time().max(1e-9), "{}: {:?}", p.name, s);
+            // The independent check: the margins recomputed on a finer grid.
+            let fine = lp.frequency_response(8001).unwrap().margins(s.gains, &lp.options());
+            assert!((fine.ms - s.margins.ms).abs() < 1e-3, "{}: {} vs {}", p.name, fine.ms, s.margins.ms);
+        }
+    }
+}
