@@ -31,8 +31,8 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use emtd3::{Algorithm, TuneConfig};
 use pid_plant::{
-    ClosedLoop, DelayRounding, DiscretePlant, Discretisation, GainBox, Gains, MAX_HORIZON, Metrics, PidOptions,
-    PlantError, Profile, Saturation, Trajectory, TransferFunction,
+    ClosedLoop, DelayRounding, DerivativeFilter, DerivativeOn, DiscretePlant, Discretisation, GainBox, Gains,
+    MAX_HORIZON, Metrics, PidOptions, PlantError, Profile, Saturation, Trajectory, TransferFunction,
 };
 use pid_tune::identify::{Fit, Model, StepResponse, identify, model_for_rule};
 use pid_tune::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
@@ -47,13 +47,18 @@ use serde_json::json;
 /// A PID tuner for any plant: classical rules, the ISE optimum, bump-test identification,
 /// autotune, and EMTD3 (entropy-maximising TD3). Gains are ideal form; τI, τD in seconds.
 ///
-/// The controller simulated is u_n = Kp (e_n + Σ_{k≤n} e_k Δt/τI + τD (e_n − e_{n−1})/Δt),
-/// e = r − y, e_{−1} = 0, the output clamped to [--u-min, --u-max] while the sum keeps
-/// integrating (no other anti-windup): derivative on the error (a kick at t = 0), unfiltered.
-/// A controller with a derivative filter, derivative on the measurement or conditional
-/// integration responds differently to the same gains. The loop starts at rest with a setpoint
-/// step at t = 0. ISE and IAE are sums over the samples (Σ e², Σ |e|;
-/// times Δt they are the integrals), ITAE is Σ t|e| with t in seconds.
+/// The controller simulated is u_n = Kp (e_n + Σ_{k≤n} e_k Δt/τI) + D_n, e = r − y, with the
+/// derivative D_n = a D_{n−1} − Kp τD (1 − a)(y_n − y_{n−1})/Δt, a = T_f/(T_f + Δt),
+/// T_f = τD/N (--derivative measurement --filter 10, the defaults: what most industrial
+/// controllers run), the output clamped to [--u-min, --u-max] while the sum keeps integrating.
+/// The paper's form is --derivative error --filter 0: D_n = Kp τD (e_n − e_{n−1})/Δt with
+/// e_{−1} = 0 (a kick at t = 0). The loop starts at rest with a setpoint step at t = 0.
+/// `evaluate` prints ISE and IAE as sums over the samples (Σ e², Σ |e|; times Δt they are the
+/// integrals), ITAE as Σ t|e| with t in seconds; the searches' objectives are integrals.
+///
+/// `optimum` and `tradeoff` minimise setpoint IAE plus load IAE by default (--objective both)
+/// under Ms ≤ 1.6 (--robustness balanced); the paper's problem is --objective ise
+/// --robustness none.
 ///
 /// Without --dt and --samples the loop samples at T/40 for twenty time scales T (T: the sum of
 /// the plant's lags and dead time less its zeros' leads, or of its poles' 1/|p| for a lightly
@@ -112,12 +117,43 @@ struct LoopArgs {
     /// its gain (K'T if integrating) and θe its half-rule delay, at least Δt].
     #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
     gain_box: Option<String>,
+    /// What the derivative acts on: the measurement (no kick when the setpoint steps, what most
+    /// industrial controllers do) or the error (the paper's form).
+    #[arg(long, value_enum, default_value_t = Derivative::Measurement)]
+    derivative: Derivative,
+    /// The derivative filter's N, T_f = τD/N (0: unfiltered, the paper's form).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_name = "N")]
+    filter: f64,
     /// Print one JSON object instead of a table.
     #[arg(long, global = true)]
     json: bool,
     /// Write the step responses (y and u) as PNG and SVG into this folder.
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
+}
+
+/// What the derivative acts on (`--derivative`).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Derivative {
+    /// −dy/dt: no kick on setpoint steps.
+    Measurement,
+    /// de/dt: the paper's form.
+    Error,
+}
+
+/// The controller's options of the arguments.
+fn pid_options(a: &LoopArgs) -> Result<PidOptions, Failure> {
+    if !(a.filter.is_finite() && a.filter >= 0.0) {
+        return fail("--filter", num(a.filter), "the derivative filter's N (T_f = τD/N): a number > 0, or 0 for none");
+    }
+    Ok(PidOptions {
+        derivative_on: match a.derivative {
+            Derivative::Measurement => DerivativeOn::Measurement,
+            Derivative::Error => DerivativeOn::Error,
+        },
+        derivative_filter: (a.filter > 0.0).then_some(DerivativeFilter::Ratio(a.filter)),
+        ..PidOptions::default()
+    })
 }
 
 #[derive(Args)]
@@ -198,16 +234,16 @@ enum Command {
         #[command(flatten)]
         gains: GainArgs,
     },
-    /// The optimal gains in the box (a grid, then Nelder–Mead): setpoint ISE by default, or
-    /// any --objective under a robustness spec (--robustness, --ms, --mt, --gm, --pm, --mks),
-    /// with the margins of the answer.
+    /// The optimal gains in the box (a grid, then Nelder–Mead) for --objective (default: setpoint
+    /// IAE plus load IAE) under a robustness spec (default: Ms ≤ 1.6), with their margins;
+    /// --objective ise --robustness none is the paper's problem.
     Optimum {
         #[command(flatten)]
         lp: LoopArgs,
         #[command(flatten)]
         robust: robust::RobustArgs,
-        /// Grid points (spread over the box), before the Nelder–Mead polish [default: 1000000;
-        /// 200000 with an objective or a spec].
+        /// Grid points (spread over the box), before the Nelder–Mead polish [default: 40000;
+        /// 1000000 for the paper's problem, --objective ise --robustness none].
         #[arg(long, allow_negative_numbers = true)]
         grid_points: Option<usize>,
     },
@@ -237,6 +273,8 @@ enum Command {
     Rules {
         #[command(flatten)]
         lp: LoopArgs,
+        #[command(flatten)]
+        robust: robust::RobustArgs,
     },
     /// FOPDT, SOPDT and integrating models fitted to --step-data, or (--relay) the ultimate
     /// gain and period from a relay test on the plant.
@@ -554,7 +592,7 @@ fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
     let sat = Saturation::new(u_min, u_max)
         .or_else(|e| fail("--u-min/--u-max", format!("{}, {}", num(u_min), num(u_max)), e))?;
     let sp = Profile::constant(setpoint).or_else(|e| fail("--setpoint", num(setpoint), e))?;
-    let lp = ClosedLoop::new(discrete, sat, PidOptions::default(), sp, p.samples).or_else(|e| match e {
+    let lp = ClosedLoop::new(discrete, sat, pid_options(a)?, sp, p.samples).or_else(|e| match e {
         PlantError::TooLarge { .. } | PlantError::ZeroHorizon => fail("--samples", p.samples, e),
         e => fail(p.source.0, &p.source.1, e),
     })?;
@@ -599,7 +637,9 @@ fn box_edges(b: &GainBox, g: Gains) -> Vec<&'static str> {
     let (x, lo, hi) = (g.to_array(), b.low(), b.high());
     let mut edges = Vec::new();
     for (i, name) in ["Kp", "τI", "τD"].into_iter().enumerate() {
-        if hi[i] > lo[i] && (x[i] >= hi[i] || lo[i] > 0.0 && x[i] <= lo[i]) {
+        // Within rounding of the edge (a gain read back from the controller's coefficients).
+        let tol = 1e-9 * (hi[i] - lo[i]);
+        if hi[i] > lo[i] && (x[i] >= hi[i] - tol || lo[i] > 0.0 && x[i] <= lo[i] + tol) {
             edges.push(name);
         }
     }
@@ -796,7 +836,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             });
             plot(&a, &mut lp, &[("gains", g)])
         }
-        Command::Optimum { lp: a, robust: r, grid_points } if r.given() => {
+        Command::Optimum { lp: a, robust: r, grid_points } if !r.is_paper_problem() => {
             robust::constrained_optimum(&a, &r, grid_points)
         }
         Command::Optimum { lp: a, grid_points, .. } => {
@@ -851,7 +891,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Tradeoff { lp: a, robust: r, ms_values, grid_points } => {
             robust::tradeoff(&a, &r, &ms_values, grid_points)
         }
-        Command::Rules { lp: a } => {
+        Command::Rules { lp: a, robust: r } => {
             unused(
                 &[(a.gain_box.is_some(), "--box")],
                 "rules prints each rule's own gains; a box is for optimum and tune",
@@ -859,6 +899,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let p = plant(&a)?;
             let mut lp = closed_loop(&a, &p)?;
             let mut traj = Trajectory::with_capacity(lp.horizon());
+            let mut rows = robust::RuleRows::new(&r, &a, &p, &lp)?;
             let mut rules = Vec::new();
             let mut named = Vec::new();
             for rule in Rule::ALL {
@@ -873,13 +914,29 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 };
                 match g {
                     Ok(g) => {
-                        let ise = lp.ise_or_inf(g, &mut traj);
-                        let m = robust::margins_of(&lp, g);
-                        rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,
-                                          "margins": robust::margins_json(m.as_ref())}));
+                        rules.push(rows.row(rule.name(), g, &mut lp, &mut traj));
                         named.push((rule.name(), g));
                     }
                     Err(e) => rules.push(json!({"name": rule.name(), "error": e.to_string()})),
+                }
+            }
+            // SIMC with τc for the spec's Ms, beside its default τc = θ.
+            if let Some(ms) = rows.spec.ms() {
+                let model = match &p.fits {
+                    Some(fits) => model_for_rule(fits, Rule::Simc { tau_c: None }, p.dt),
+                    None if p.tf.dead_time() < p.dt / 2.0 => {
+                        p.tf.clone().with_dead_time(p.dt / 2.0).map_err(TuneError::from)
+                    }
+                    None => Ok(p.tf.clone()),
+                };
+                match model.and_then(|m| pid_tune::simc_for_ms(&lp, &m, ms)) {
+                    Ok(s) => {
+                        let mut row = rows.row("simc_ms", s.gains, &mut lp, &mut traj);
+                        row["tau_c"] = json!(s.tau_c);
+                        rules.push(row);
+                        named.push(("simc_ms", s.gains));
+                    }
+                    Err(e) => rules.push(json!({"name": "simc_ms", "error": e.to_string()})),
                 }
             }
             let model = match (&p.fits, Sopdt::half_rule(&p.tf), Fopdt::half_rule(&p.tf)) {
@@ -891,9 +948,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     Err(e) => json!({"error": e.to_string()}),
                 },
             };
-            print(a.json, json!({"model": model, "rules": rules, "dt": lp.dt(), "samples": lp.horizon()}), || {
+            let v = json!({"model": model, "rules": rules, "objective": rows.objective.name(), "spec": rows.spec,
+                           "dt": lp.dt(), "samples": lp.horizon()});
+            print(a.json, v, || {
                 out!("{}", loop_line(&lp));
                 out!("model  {}", describe(&model));
+                out!("objective {}; spec {}", rows.objective, rows.spec);
                 print_rules(&rules);
             });
             plot(&a, &mut lp, &named)
@@ -938,15 +998,18 @@ fn run(cli: Cli) -> Result<(), Failure> {
     }
 }
 
-/// The rules' table: name, gains and ISE, or the reason a rule does not apply.
+/// The rules' table: name, gains, the objective (or ISE, Σ e²) and the margins, or the reason a
+/// rule does not apply; a rule that misses the spec is marked.
 fn print_rules(rules: &[serde_json::Value]) {
-    out!("{:<16} {:>9} {:>9} {:>9} {:>12}  margins", "rule", "Kp", "τI (s)", "τD (s)", "ISE");
+    let column = rules.iter().find_map(|r| r["objective"]["kind"].as_str()).unwrap_or("ISE");
+    out!("{:<16} {:>9} {:>9} {:>9} {:>12}  margins", "rule", "Kp", "τI (s)", "τD (s)", column);
     for r in rules {
         let name = r["name"].as_str().unwrap_or("");
         match r.get("error") {
             Some(e) => out!("{name:<16} {}", e.as_str().unwrap_or("")),
             None => {
                 let v = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+                let value = r["objective"]["value"].as_f64().unwrap_or(v("ise"));
                 let margins = match &r["margins"] {
                     serde_json::Value::Null => robust::margins_short(None),
                     mj if mj["stable"] == false => "unstable loop".into(),
@@ -955,7 +1018,8 @@ fn print_rules(rules: &[serde_json::Value]) {
                         format!("Ms {}  GM {}  PM {}", f("ms", ""), f("gm", ""), f("pm", "°"))
                     }
                 };
-                out!("{name:<16} {:>9.4} {:>9.4} {:>9.4} {:>12.6}  {margins}", v("kp"), v("ti"), v("td"), v("ise"));
+                let miss = if r["meets_spec"] == false { "  ✗ misses the spec" } else { "" };
+                out!("{name:<16} {:>9.4} {:>9.4} {:>9.4} {:>12.6}  {margins}{miss}", v("kp"), v("ti"), v("td"), value);
             }
         }
     }
@@ -1046,7 +1110,9 @@ fn identify_relay(a: &LoopArgs, r: &RelayArgs) -> Result<(), Failure> {
         match rule.gains(&test.refined) {
             Ok(g) => {
                 let ise = lp.ise_or_inf(g, &mut traj);
-                rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise}));
+                let m = robust::margins_of(&lp, g);
+                rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,
+                                  "margins": robust::margins_json(m.as_ref())}));
             }
             Err(e) => rules.push(json!({"name": rule.name(), "error": e.to_string()})),
         }

@@ -40,15 +40,15 @@ pub(crate) enum Preset {
 /// The objective and the robustness spec of a search.
 #[derive(Args, Clone)]
 pub(crate) struct RobustArgs {
-    /// What to minimise [default: ise, the paper's; with a spec the search is constrained].
+    /// What to minimise [default: both].
     #[arg(long, value_enum)]
     pub(crate) objective: Option<ObjectiveKind>,
     /// The load step of --objective load|both, in actuator units [default: the steady input
     /// the setpoint needs].
     #[arg(long, value_name = "SIZE", allow_hyphen_values = true)]
     pub(crate) load: Option<f64>,
-    /// A preset spec: robust (Ms ≤ 1.4), balanced (1.6), aggressive (2.0), none [default: none;
-    /// --ms, --mt, --gm, --pm, --mks add to it].
+    /// A preset spec: robust (Ms ≤ 1.4), balanced (1.6), aggressive (2.0), none (stable only)
+    /// [default: balanced; --ms, --mt, --gm, --pm, --mks add to it or replace its Ms].
     #[arg(long, value_enum)]
     pub(crate) robustness: Option<Preset>,
     /// Sensitivity peak bound, Ms = max |1/(1 + L)| ≤ MS.
@@ -69,17 +69,16 @@ pub(crate) struct RobustArgs {
 }
 
 impl RobustArgs {
-    /// Whether anything of the spec or the objective was given.
-    pub(crate) fn given(&self) -> bool {
-        self.objective.is_some()
-            || self.load.is_some()
-            || self.robustness.is_some()
-            || [self.ms, self.mt, self.gm, self.pm, self.mks].iter().any(Option::is_some)
+    /// Whether the arguments ask for the paper's problem: setpoint ISE without a spec.
+    pub(crate) fn is_paper_problem(&self) -> bool {
+        self.objective == Some(ObjectiveKind::Ise)
+            && self.robustness == Some(Preset::None)
+            && [self.ms, self.mt, self.gm, self.pm, self.mks].iter().all(Option::is_none)
     }
 
     /// The spec: the preset, then each bound given.
     pub(crate) fn spec(&self) -> Result<Spec, Failure> {
-        let mut s = match self.robustness.unwrap_or(Preset::None) {
+        let mut s = match self.robustness.unwrap_or(Preset::Balanced) {
             Preset::Robust => Spec::robust(),
             Preset::Balanced => Spec::balanced(),
             Preset::Aggressive => Spec::aggressive(),
@@ -106,7 +105,7 @@ impl RobustArgs {
 
     /// The objective, its load step `default_load` unless --load gives one.
     pub(crate) fn objective(&self, default_load: f64) -> Result<Objective, Failure> {
-        let kind = self.objective.unwrap_or(ObjectiveKind::Ise);
+        let kind = self.objective.unwrap_or(ObjectiveKind::Both);
         let load = self.load.unwrap_or(default_load);
         if self.load.is_some() && !matches!(kind, ObjectiveKind::Load | ObjectiveKind::Both) {
             return fail("--load", num(load), "is the load step of --objective load or both; add one of them");
@@ -167,6 +166,39 @@ pub(crate) fn optimum_json(o: &ConstrainedOptimum, objective: Objective, spec: S
            "grid_points": o.grid_points})
 }
 
+/// The rows of `emtd3 rules`: each rule's gains with its objective value, margins and whether
+/// they meet the spec.
+pub(crate) struct RuleRows {
+    pub(crate) objective: Objective,
+    pub(crate) spec: Spec,
+    evaluator: pid_tune::Evaluator<pid_plant::DiscretePlant>,
+}
+
+impl RuleRows {
+    pub(crate) fn new(r: &RobustArgs, a: &LoopArgs, p: &crate::Plant, lp: &ClosedLoop) -> Result<Self, Failure> {
+        let (spec, objective) = (r.spec()?, r.objective(default_load(a, p))?);
+        let evaluator = objective.evaluator(lp).or_else(|e| fail("--load", "", e))?;
+        Ok(Self { objective, spec, evaluator })
+    }
+
+    /// One rule's JSON row: gains, ISE (Σ e²), the objective, the margins, whether they meet
+    /// the spec.
+    pub(crate) fn row(
+        &mut self,
+        name: &str,
+        g: Gains,
+        lp: &mut ClosedLoop,
+        traj: &mut pid_plant::Trajectory,
+    ) -> serde_json::Value {
+        let ise = lp.ise_or_inf(g, traj);
+        let m = margins_of(lp, g);
+        let meets = m.as_ref().map(|m| self.spec.satisfied_by(m));
+        json!({"name": name, "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,
+               "objective": {"kind": self.objective.name(), "value": self.evaluator.value(g)},
+               "margins": margins_json(m.as_ref()), "meets_spec": meets})
+    }
+}
+
 /// The default load step: the steady input the setpoint needs (`u₁`, the actuator rule's unit).
 fn default_load(a: &LoopArgs, p: &crate::Plant) -> f64 {
     crate::steady_input(p, a.setpoint.unwrap_or(1.0))
@@ -182,9 +214,9 @@ fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, 
     }
 }
 
-/// `emtd3 optimum` with an objective or a spec.
+/// `emtd3 optimum` but for the paper's problem.
 pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Option<usize>) -> Result<(), Failure> {
-    let grid_points = grid_points.unwrap_or(200_000);
+    let grid_points = grid_points.unwrap_or(40_000);
     let p = crate::plant(a)?;
     let mut lp = crate::closed_loop(a, &p)?;
     let b = crate::gain_box(a, &p)?;

@@ -12,8 +12,13 @@ fn json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
-/// The paper's loop on the command line (Δt = 1 s, 200 samples, as the paper samples it).
-const PAPER: [&str; 14] = [
+/// The paper's loop on the command line (Δt = 1 s, 200 samples, as the paper samples it; its
+/// controller, derivative on the error and unfiltered).
+const PAPER: [&str; 18] = [
+    "--derivative",
+    "error",
+    "--filter",
+    "0",
     "--tf",
     "0.3/(25s^2+10s+1)",
     "--delay",
@@ -49,7 +54,11 @@ fn evaluate_reports_the_libraries_numbers_with_the_documented_keys() {
 
 #[test]
 fn optimum_rules_and_step_print_their_schemas() {
-    let v = json(&with("optimum", &["--box", "15,15,10", "--grid-points", "2000", "--json"]));
+    let paper_problem = ["--objective", "ise", "--robustness", "none"];
+    let v = json(&with(
+        "optimum",
+        &[&["--box", "15,15,10", "--grid-points", "2000", "--json"][..], &paper_problem].concat(),
+    ));
     for key in ["kp", "ti", "td", "ise", "evaluations", "seconds"] {
         assert!(v.get(key).is_some(), "optimum lacks {key}");
     }
@@ -57,12 +66,20 @@ fn optimum_rules_and_step_print_their_schemas() {
     let v = json(&with("rules", &["--json"]));
     assert!(v["model"]["fopdt"]["theta"].as_f64().is_some(), "{v}");
     let rules = v["rules"].as_array().unwrap();
-    assert_eq!(rules.len(), 5);
+    // The five rules and, for the default spec's Ms ≤ 1.6, SIMC with τc tuned to it.
+    assert_eq!(rules.len(), 6);
     for r in rules {
-        for key in ["name", "kp", "ti", "td", "ise"] {
+        for key in ["name", "kp", "ti", "td", "ise", "objective", "margins", "meets_spec"] {
             assert!(r.get(key).is_some(), "rule lacks {key}: {r}");
         }
     }
+    let simc_ms = rules.iter().find(|r| r["name"] == "simc_ms").unwrap();
+    assert!((simc_ms["margins"]["ms"].as_f64().unwrap() - 1.6).abs() < 0.01, "{simc_ms}");
+    assert_eq!(simc_ms["meets_spec"], true);
+    // --robustness robust: SIMC tuned to Ms 1.4.
+    let v = json(&with("rules", &["--robustness", "robust", "--json"]));
+    let simc_ms = v["rules"].as_array().unwrap().iter().find(|r| r["name"] == "simc_ms").unwrap().clone();
+    assert!((simc_ms["margins"]["ms"].as_f64().unwrap() - 1.4).abs() < 0.01, "{simc_ms}");
     let v = json(&with("step", &["--kp", "1", "--ti", "10", "--json"]));
     assert_eq!(v["y"].as_array().unwrap().len(), 200);
 }
@@ -199,7 +216,8 @@ fn a_relay_test_finds_the_ultimate_point_and_autotune_starts_from_it() {
     assert_eq!(v["rules"].as_array().map(Vec::len), Some(3));
     // autotune from the relay test: within 2 % of the optimum after 10 runs.
     let loop_args = ["--tf", "1/(s+1)^4", "--dt", "0.1", "--samples", "400"];
-    let opt = json(&[&["optimum"][..], &loop_args, &["--grid-points", "20000", "--json"]].concat());
+    let paper_problem = ["--objective", "ise", "--robustness", "none"];
+    let opt = json(&[&["optimum"][..], &loop_args, &["--grid-points", "20000", "--json"], &paper_problem].concat());
     let tuned = json(&[&["tune"][..], &loop_args, &["--start", "relay", "--budget", "10", "--json"]].concat());
     assert_eq!(tuned["runs"], 10);
     let ratio = tuned["ise"].as_f64().unwrap() / opt["ise"].as_f64().unwrap();
@@ -260,7 +278,19 @@ fn results_say_where_they_stand() {
     let ti_max = v["box"]["high"][1].as_f64().unwrap();
     assert!(ti_max < 0.01 && v["ti"].as_f64().unwrap() <= ti_max, "{v}");
     // An integrating plant's default box holds its optimum at τI's top: flagged, in the JSON too.
-    let args = ["optimum", "--tf", "1/(s(1+s))", "--delay", "1", "--grid-points", "10000"];
+    let args = [
+        "optimum",
+        "--tf",
+        "1/(s(1+s))",
+        "--delay",
+        "1",
+        "--grid-points",
+        "10000",
+        "--objective",
+        "ise",
+        "--robustness",
+        "none",
+    ];
     let v = json(&[&args[..], &["--json"]].concat());
     assert_eq!(v["at_box_edge"], serde_json::json!(["τI"]), "{v}");
     assert!(warnings(&args).contains("box's edge"));
@@ -314,7 +344,9 @@ const LAG: [&str; 6] = ["--tf", "1/(10s+1)", "--delay", "1", "--dt", "0.1"];
 
 #[test]
 fn margins_equal_an_independent_computation_of_the_same_discrete_loop() {
-    let v = json(&[&["margins"][..], &LAG, &["--kp", "5", "--ti", "8", "--td", "0.4", "--json"]].concat());
+    // Unfiltered, as the independent computation (on the error or the measurement: one loop).
+    let v =
+        json(&[&["margins"][..], &LAG, &["--kp", "5", "--ti", "8", "--td", "0.4", "--filter", "0", "--json"]].concat());
     let m = &v["margins"];
     // scipy: the ZOH plant with its 10-sample delay and the discrete PID, on 10⁶ frequencies
     // refined by bounded scalar searches.
@@ -339,7 +371,8 @@ fn every_gains_row_carries_its_margins() {
     let e = json(&[&["evaluate"][..], &LAG, &["--kp", "5", "--ti", "8", "--json"]].concat());
     assert!(e["margins"]["pm"].as_f64().unwrap() > 0.0, "{e}");
     let o = json(&[&["optimum"][..], &LAG, &["--grid-points", "4000", "--json"]].concat());
-    assert!(o["margins"]["ms"].as_f64().unwrap() > 1.0 && o["objective"]["kind"] == "ise", "{o}");
+    // The default problem: setpoint IAE plus load IAE under Ms ≤ 1.6.
+    assert!(o["margins"]["ms"].as_f64().unwrap() <= 1.6 && o["objective"]["kind"] == "both", "{o}");
 }
 
 #[test]
@@ -351,7 +384,10 @@ fn optimum_under_a_spec_meets_it_and_says_what_binds() {
     assert!(v["objective"]["value"].as_f64().unwrap() > 0.0);
     assert_eq!(v["active"], serde_json::json!(["ms"]), "{v}");
     // The same loop without the spec: better load rejection, a higher peak.
-    let free = json(&[&["optimum"][..], &LAG, &["--objective", "load", "--grid-points", "8000", "--json"]].concat());
+    let free = json(
+        &[&["optimum"][..], &LAG, &["--objective", "load", "--robustness", "none", "--grid-points", "8000", "--json"]]
+            .concat(),
+    );
     assert!(free["objective"]["value"].as_f64() < v["objective"]["value"].as_f64(), "{free}");
     assert!(free["margins"]["ms"].as_f64().unwrap() > 1.6, "{free}");
 }
@@ -371,7 +407,8 @@ fn bad_robustness_arguments_name_their_flag() {
         (&["--ms", "0.5"][..], "--ms"),
         (&["--gm", "1"][..], "--gm"),
         (&["--pm", "120"][..], "--pm"),
-        (&["--load", "2"][..], "--load"),
+        (&["--objective", "ise", "--load", "2"][..], "--load"),
+        (&["--filter", "-1"][..], "--filter"),
         (&["--objective", "load", "--load", "0"][..], "--load"),
         // Kp = 0 meets every spec (no feedback, S = 1): a box without it can meet none.
         (&["--ms", "1.0001", "--box", "1:20,0:30,0:5", "--grid-points", "100"][..], "--robustness/--ms"),
