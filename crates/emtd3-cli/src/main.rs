@@ -53,8 +53,8 @@ use serde_json::json;
 /// controllers run), the output clamped to [--u-min, --u-max] while the sum keeps integrating.
 /// The paper's form is --derivative error --filter 0: D_n = Kp τD (e_n − e_{n−1})/Δt with
 /// e_{−1} = 0 (a kick at t = 0). The loop starts at rest with a setpoint step at t = 0.
-/// `evaluate` prints ISE and IAE as sums over the samples (Σ e², Σ |e|; times Δt they are the
-/// integrals), ITAE as Σ t|e| with t in seconds; the searches' objectives are integrals.
+/// Every ISE, IAE and ITAE printed is an integral in seconds, by the rectangle rule: Σ e² Δt,
+/// Σ |e| Δt, Σ t|e| Δt (at Δt = 1 s the paper's sums).
 ///
 /// `optimum` and `tradeoff` minimise setpoint IAE plus load IAE by default (--objective both)
 /// under Ms ≤ 1.6 (--robustness balanced); the paper's problem is --objective ise
@@ -227,7 +227,7 @@ enum Method {
 
 #[derive(Subcommand)]
 enum Command {
-    /// ISE, IAE, ITAE, overshoot and settling time of given gains.
+    /// ISE, IAE, ITAE (integrals), overshoot, settling time and margins of given gains.
     Evaluate {
         #[command(flatten)]
         lp: LoopArgs,
@@ -269,7 +269,8 @@ enum Command {
         #[arg(long, default_value_t = 40_000, allow_negative_numbers = true)]
         grid_points: usize,
     },
-    /// The reduced model and every classical rule that applies, with its ISE.
+    /// The reduced model and every classical rule that applies, with its objective and margins
+    /// (and SIMC with τc tuned to the spec's Ms).
     Rules {
         #[command(flatten)]
         lp: LoopArgs,
@@ -782,7 +783,7 @@ fn run_once(a: &LoopArgs, g: &GainArgs, command: &str) -> Result<Run, Failure> {
     let gains = gains(g)?;
     let mut traj = Trajectory::with_capacity(lp.horizon());
     let (ise, diverged_at) = match lp.simulate(gains, &mut traj) {
-        Ok(ise) => (ise, None),
+        Ok(ise) => (ise * lp.dt(), None),
         Err(PlantError::Diverged { sample, .. }) => (f64::INFINITY, Some(sample)),
         Err(e) => return fail("--kp/--ti/--td", gains, e),
     };
@@ -814,9 +815,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                         num(n as f64 * lp.dt())
                     );
                 }
-                out!("ISE  Σ e²       {ise:.6}");
-                out!("IAE  Σ |e|      {:.6}", m.iae);
-                out!("ITAE Σ t|e|     {:.6}", m.itae);
+                out!("ISE  Σ e² Δt    {ise:.6}");
+                out!("IAE  Σ |e| Δt   {:.6}", m.iae);
+                out!("ITAE Σ t|e| Δt  {:.6}", m.itae);
                 out!("overshoot       {:.2} %", 100.0 * m.overshoot);
                 out!("settling time   {}", m.settling_time.map_or("not settled".into(), |t| format!("{t:.2} s")));
                 out!("margins         {}", robust::margins_short(margins.as_ref()));
@@ -853,8 +854,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let seconds = start.elapsed().as_secs_f64();
             warn_edges(&b, opt.gains);
             let m = robust::margins_of(&lp, opt.gains);
-            let v = json!({"kp": opt.gains.kp(), "ti": opt.gains.ti(), "td": opt.gains.td(), "ise": opt.ise,
-                           "objective": {"kind": "ise", "value": opt.ise * lp.dt()},
+            let ise = opt.ise * lp.dt();
+            let v = json!({"kp": opt.gains.kp(), "ti": opt.gains.ti(), "td": opt.gains.td(), "ise": ise,
+                           "objective": {"kind": "ise", "value": ise},
                            "margins": robust::margins_json(m.as_ref()),
                            "evaluations": opt.evaluations, "seconds": seconds, "grid_points": opt.grid_points,
                            "box": {"low": b.low(), "high": b.high()}, "at_box_edge": box_edges(&b, opt.gains),
@@ -863,7 +865,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 out!("{}", loop_line(&lp));
                 out!("{}", box_line(&b));
                 out!("optimum   {:.4}", opt.gains);
-                out!("ISE       {:.6}  (Σ e²; {:.6} as the integral Σ e² Δt)", opt.ise, opt.ise * lp.dt());
+                out!("ISE       {ise:.6}  (Σ e² Δt)");
                 out!("margins   {}", robust::margins_short(m.as_ref()));
                 out!(
                     "{} closed-loop runs ({} grid points, most stopped early past the best ISE so far) in {seconds:.2} s",
@@ -1109,7 +1111,7 @@ fn identify_relay(a: &LoopArgs, r: &RelayArgs) -> Result<(), Failure> {
         // The rule's own gains, as `rules` prints them (not projected onto a box).
         match rule.gains(&test.refined) {
             Ok(g) => {
-                let ise = lp.ise_or_inf(g, &mut traj);
+                let ise = lp.ise_or_inf(g, &mut traj) * lp.dt();
                 let m = robust::margins_of(&lp, g);
                 rules.push(json!({"name": rule.name(), "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,
                                   "margins": robust::margins_json(m.as_ref())}));
@@ -1325,13 +1327,14 @@ fn tune(
         box_edges(&b, gains)
     });
     let m = robust::margins_of(&lp, gains);
+    let ise = ise * lp.dt(); // the integral, Σ e² Δt
     let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
                    "margins": robust::margins_json(m.as_ref()),
                    "seconds": seconds, "at_box_edge": edges, "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
         out!("{}", loop_line(&lp));
         out!("{name}: {gains:.4}");
-        out!("ISE {ise:.6} after {runs} closed-loop runs ({seconds:.2} s)");
+        out!("ISE {ise:.6} (Σ e² Δt) after {runs} closed-loop runs ({seconds:.2} s)");
         out!("margins {}", robust::margins_short(m.as_ref()));
     });
     plot(a, &mut lp, &[(name, gains)])

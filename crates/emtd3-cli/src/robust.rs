@@ -190,7 +190,7 @@ impl RuleRows {
         lp: &mut ClosedLoop,
         traj: &mut pid_plant::Trajectory,
     ) -> serde_json::Value {
-        let ise = lp.ise_or_inf(g, traj);
+        let ise = lp.ise_or_inf(g, traj) * lp.dt();
         let m = margins_of(lp, g);
         let meets = m.as_ref().map(|m| self.spec.satisfied_by(m));
         json!({"name": name, "kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise,

@@ -6,8 +6,9 @@ use crate::closed_loop::Trajectory;
 
 /// Tracking and effort metrics of a [`Trajectory`].
 ///
-/// Sums are over samples without a `Δt` weight, like the paper's ISE (eq. 15):
-/// `ISE = Σ e_n²`, `IAE = Σ |e_n|`, `ITAE = Σ t_n |e_n|` with `t_n = n Δt`.
+/// The integrals are rectangle-rule sums in the loop's time units: `ISE = Σ e_n² Δt`,
+/// `IAE = Σ |e_n| Δt`, `ITAE = Σ t_n |e_n| Δt` with `t_n = n Δt` (at the paper's `Δt = 1 s`,
+/// `ISE` is its eq. 15, `Σ e_n²`, bit for bit).
 /// The step-response metrics refer to the move from `y_0` to the **final** setpoint
 /// `r = y_sp,K−1` (`Δ = r − y_0`):
 ///
@@ -30,11 +31,11 @@ use crate::closed_loop::Trajectory;
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
-    /// Integral of squared error, `Σ e²`.
+    /// Integral of squared error, `Σ e² Δt`.
     pub ise: f64,
-    /// Integral of absolute error, `Σ |e|`.
+    /// Integral of absolute error, `Σ |e| Δt`.
     pub iae: f64,
-    /// Integral of time-weighted absolute error, `Σ t |e|`.
+    /// Integral of time-weighted absolute error, `Σ t |e| Δt`.
     pub itae: f64,
     /// Overshoot as a fraction of the setpoint change.
     pub overshoot: f64,
@@ -52,9 +53,9 @@ impl Metrics {
     /// Computes every metric of `traj` sampled at `dt` seconds. An empty trajectory gives zeros.
     pub fn from_trajectory(traj: &Trajectory, dt: f64) -> Self {
         let (y, u, e) = (&traj.y, &traj.u, &traj.e);
-        let ise = e.iter().map(|e| e * e).sum();
-        let iae = e.iter().map(|e| e.abs()).sum();
-        let itae = e.iter().enumerate().map(|(n, e)| n as f64 * dt * e.abs()).sum();
+        let ise = e.iter().map(|e| e * e).sum::<f64>() * dt;
+        let iae = e.iter().map(|e| e.abs()).sum::<f64>() * dt;
+        let itae = e.iter().enumerate().map(|(n, e)| n as f64 * dt * e.abs()).sum::<f64>() * dt;
         let total_variation = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
         let (Some(&y0), Some(&r)) = (y.first(), traj.y_sp.last()) else {
             return Self {

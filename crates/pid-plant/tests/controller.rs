@@ -185,8 +185,10 @@ fn metrics_on_a_synthetic_response() {
     // 10 % at n = 0.2, 90 % at n = 1 + 0.4/0.7.
     assert_relative_eq!(m.rise_time.unwrap(), 2.0 * (1.0 + 0.4 / 0.7 - 0.2), max_relative = 1e-12);
     assert_eq!(m.settling_time, Some(8.0)); // last outside the 2 % band at n = 3
-    assert_relative_eq!(m.ise, 1.0 + 0.25 + 0.04 + 0.01 + 0.0001, max_relative = 1e-12);
-    assert_relative_eq!(m.itae, 2.0 * (0.5 + 2.0 * 0.2 + 3.0 * 0.1 + 4.0 * 0.01), max_relative = 1e-12);
+    // Integrals at Δt = 2 s: Σ e² Δt and Σ t |e| Δt.
+    assert_relative_eq!(m.ise, 2.0 * (1.0 + 0.25 + 0.04 + 0.01 + 0.0001), max_relative = 1e-12);
+    assert_relative_eq!(m.iae, 2.0 * (1.0 + 0.5 + 0.2 + 0.1 + 0.01), max_relative = 1e-12);
+    assert_relative_eq!(m.itae, 2.0 * 2.0 * (0.5 + 2.0 * 0.2 + 3.0 * 0.1 + 4.0 * 0.01), max_relative = 1e-12);
     assert_relative_eq!(m.total_variation, 2.0 + 1.0 + 0.0 + 2.0 + 1.0, max_relative = 1e-12);
     assert_eq!(m.steady_state_error, 0.0);
 }
