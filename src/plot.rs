@@ -73,6 +73,8 @@ pub struct Axes {
     pub x_label: String,
     /// y label.
     pub y_label: String,
+    /// Logarithmic x axis.
+    pub log_x: bool,
     /// Logarithmic y axis.
     pub log_y: bool,
     /// Fixed ranges; `None` fits the data.
@@ -88,6 +90,7 @@ impl Axes {
             title: title.into(),
             x_label: x_label.into(),
             y_label: y_label.into(),
+            log_x: false,
             log_y: false,
             x_range: None,
             y_range: None,
@@ -117,7 +120,7 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let x = axes.x_range.unwrap_or_else(|| fit(series, |p| p.0, false));
+    let x = axes.x_range.unwrap_or_else(|| fit(series, |p| p.0, axes.log_x));
     let y = axes.y_range.unwrap_or_else(|| fit(series, |p| p.1, axes.log_y));
     let mut builder = ChartBuilder::on(&root);
     builder.caption(&axes.title, ("sans-serif", 22)).margin(12).x_label_area_size(40).y_label_area_size(60);
@@ -140,11 +143,9 @@ where
                         .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
                         .map_err(|e| e.to_string())?;
                 }
-                let pts = s
-                    .points
-                    .iter()
-                    .copied()
-                    .filter(|p| p.0.is_finite() && p.1.is_finite() && (!axes.log_y || p.1 > 0.0));
+                let pts = s.points.iter().copied().filter(|p| {
+                    p.0.is_finite() && p.1.is_finite() && (!axes.log_y || p.1 > 0.0) && (!axes.log_x || p.0 > 0.0)
+                });
                 let drawn = if s.dots {
                     chart.draw_series(pts.map(|p| Circle::new(p, 2, c.mix(0.6).filled()))).map_err(|e| e.to_string())?
                 } else {
@@ -165,10 +166,17 @@ where
                 .map_err(|e| e.to_string())?;
         }};
     }
-    if axes.log_y {
-        body!(builder.build_cartesian_2d(x.0..x.1, (y.0..y.1).log_scale()).map_err(|e| e.to_string())?);
-    } else {
-        body!(builder.build_cartesian_2d(x.0..x.1, y.0..y.1).map_err(|e| e.to_string())?);
+    match (axes.log_x, axes.log_y) {
+        (false, false) => body!(builder.build_cartesian_2d(x.0..x.1, y.0..y.1).map_err(|e| e.to_string())?),
+        (false, true) => {
+            body!(builder.build_cartesian_2d(x.0..x.1, (y.0..y.1).log_scale()).map_err(|e| e.to_string())?)
+        }
+        (true, false) => {
+            body!(builder.build_cartesian_2d((x.0..x.1).log_scale(), y.0..y.1).map_err(|e| e.to_string())?)
+        }
+        (true, true) => body!(
+            builder.build_cartesian_2d((x.0..x.1).log_scale(), (y.0..y.1).log_scale()).map_err(|e| e.to_string())?
+        ),
     }
     root.present().map_err(|e| e.to_string())
 }

@@ -888,7 +888,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     robust::print_margins(&m);
                 },
             );
-            Ok(())
+            match &a.plot {
+                Some(dir) => robust::plot_margins(dir, &lp, g, &m),
+                None => Ok(()),
+            }
         }
         Command::Tradeoff { lp: a, robust: r, ms_values, grid_points } => {
             robust::tradeoff(&a, &r, &ms_values, grid_points)

@@ -329,5 +329,88 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
             }
         }
     });
+    match &a.plot {
+        Some(dir) => plot_tradeoff(dir, objective, &curve),
+        None => Ok(()),
+    }
+}
+
+/// `margins --plot DIR`: `bode.{png,svg}` (|L| in dB and its phase, the crossovers marked) and
+/// `nyquist.{png,svg}` (L with −1 and the circle of radius 1/Ms about it).
+pub(crate) fn plot_margins(dir: &std::path::Path, lp: &ClosedLoop, g: Gains, m: &Margins) -> Result<(), Failure> {
+    use emtd3_lab::plot::{Axes, Series, line_chart, panel};
+    let fr =
+        lp.frequency_response(pid_plant::DEFAULT_FREQUENCY_POINTS).or_else(|e| fail("--plot", dir.display(), e))?;
+    let points = fr.loop_response(g, &lp.options());
+    let (mut phase, mut last) = (Vec::with_capacity(points.len()), None::<f64>);
+    for p in &points {
+        // The phase unwrapped along the frequency, in degrees.
+        let a = p.l.arg().to_degrees();
+        let v = match last {
+            Some(prev) => prev + (a - prev + 180.0).rem_euclid(360.0) - 180.0,
+            None => a,
+        };
+        phase.push((p.omega, v));
+        last = Some(v);
+    }
+    let magnitude: Vec<(f64, f64)> = points.iter().map(|p| (p.omega, 20.0 * p.l.norm().log10())).collect();
+    let (w0, w1) = (points[0].omega, points[points.len() - 1].omega);
+    let mut mag_series =
+        vec![Series::line(format!("|L|, {g:.3}"), magnitude, 0), Series::line("", vec![(w0, 0.0), (w1, 0.0)], 5)];
+    let mut phase_series = vec![Series::line("arg L", phase.clone(), 0)];
+    if let (Some(pm), Some(wc)) = (m.pm, m.wc) {
+        // The phase at ωc on the unwrapped curve's branch, and −180° on the same branch.
+        let at = phase.iter().min_by(|a, b| (a.0 - wc).abs().total_cmp(&(b.0 - wc).abs())).map_or(pm - 180.0, |p| p.1);
+        let reference = at - pm;
+        phase_series.push(Series::line("", vec![(w0, reference), (w1, reference)], 5));
+        phase_series.push(Series::line(format!("PM {pm:.1}° at ωc {wc:.3} rad/s"), vec![(wc, reference), (wc, at)], 3));
+    }
+    if let (Some(gm), Some(w180)) = (m.gm, m.w180) {
+        let db = -20.0 * gm.log10();
+        mag_series.push(Series::line(
+            format!("GM {gm:.2} ({:.1} dB) at ω180 {w180:.3} rad/s", -db),
+            vec![(w180, db), (w180, 0.0)],
+            1,
+        ));
+    }
+    let mut bode_mag = Axes::new("Bode: |L| at z = e^(jωΔt)", "ω (rad/s)", "dB");
+    bode_mag.log_x = true;
+    let mut bode_phase = Axes::new("Bode: arg L", "ω (rad/s)", "degrees");
+    bode_phase.log_x = true;
+    panel(&dir.join("bode"), &[(bode_mag, mag_series), (bode_phase, phase_series)])
+        .or_else(|e| fail("--plot", dir.display(), e))?;
+    let curve: Vec<(f64, f64)> = points.iter().filter(|p| p.l.norm() < 3.0).map(|p| (p.l.re, p.l.im)).collect();
+    let r = 1.0 / m.ms;
+    let circle: Vec<(f64, f64)> = (0..=200)
+        .map(|k| core::f64::consts::TAU * k as f64 / 200.0)
+        .map(|t| (-1.0 + r * t.cos(), r * t.sin()))
+        .collect();
+    let mut axes = Axes::new("Nyquist: L at z = e^(jωΔt), 0 < ω ≤ π/Δt", "Re L", "Im L");
+    (axes.x_range, axes.y_range) = (Some((-2.5, 1.5)), Some((-2.0, 1.0)));
+    let series = [
+        Series::line(format!("L, {g:.3}"), curve, 0),
+        Series::line(format!("|1 + L| = 1/Ms (Ms {:.3})", m.ms), circle, 3),
+        Series::line("−1", vec![(-1.05, 0.0), (-0.95, 0.0)], 1),
+        Series::line("", vec![(-1.0, -0.05), (-1.0, 0.05)], 1),
+    ];
+    line_chart(&dir.join("nyquist"), &axes, &series).or_else(|e| fail("--plot", dir.display(), e))?;
+    eprintln!("wrote {}/bode.{{png,svg}} and {0}/nyquist.{{png,svg}}", dir.display());
+    Ok(())
+}
+
+/// `tradeoff --plot DIR`: `tradeoff.{png,svg}`, the objective of the constrained optimum
+/// against its Ms bound.
+fn plot_tradeoff(
+    dir: &std::path::Path,
+    objective: Objective,
+    curve: &[pid_tune::TradeoffPoint],
+) -> Result<(), Failure> {
+    use emtd3_lab::plot::{Axes, Series, line_chart};
+    let points: Vec<(f64, f64)> =
+        curve.iter().filter_map(|p| p.optimum.as_ref().map(|o| (p.ms_bound, o.value))).collect();
+    let axes = Axes::new("the trade-off: performance against robustness", "Ms bound", objective.name());
+    let series = [Series::line(objective.to_string(), points.clone(), 0), Series::dots("", points, 0)];
+    line_chart(&dir.join("tradeoff"), &axes, &series).or_else(|e| fail("--plot", dir.display(), e))?;
+    eprintln!("wrote {}/tradeoff.{{png,svg}}", dir.display());
     Ok(())
 }

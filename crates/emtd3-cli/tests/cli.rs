@@ -419,3 +419,16 @@ fn bad_robustness_arguments_name_their_flag() {
         assert!(err.contains(flag), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn margins_and_tradeoff_plot_their_figures() {
+    let dir = std::env::temp_dir().join(format!("emtd3-cli-margins-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    warnings(&[&["margins"][..], &LAG, &["--kp", "5", "--ti", "8", "--td", "0.4", "--plot", d]].concat());
+    warnings(&[&["tradeoff"][..], &LAG, &["--ms-values", "1.4,2.0", "--grid-points", "2000", "--plot", d]].concat());
+    for f in ["bode.png", "bode.svg", "nyquist.png", "nyquist.svg", "tradeoff.png", "tradeoff.svg"] {
+        let len = std::fs::metadata(dir.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 1000, "{f}: {len} bytes");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
