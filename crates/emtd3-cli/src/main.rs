@@ -36,7 +36,7 @@ use pid_plant::{
 };
 use pid_tune::identify::{Fit, Model, StepResponse, identify, model_for_rule};
 use pid_tune::relay::{RelayOptions, UltimatePoint, UltimateRule, relay_test};
-use pid_tune::tuning::{Fopdt, Ipdt, Reduction, Rule, Sopdt, Underdamped};
+use pid_tune::tuning::{Fopdt, Reduction, Rule, Sopdt};
 use pid_tune::{
     AutotuneOptions, Grid, OptimumSearch, TuneError, autotune, benchmark::sampling_for, benchmark::time_scale, best_of,
     find_optimum, search_loop,
@@ -113,8 +113,9 @@ struct LoopArgs {
     #[arg(long, allow_hyphen_values = true)]
     u_max: Option<f64>,
     /// Gain box of optimum and tune, "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default:
-    /// Kp ≤ 4T/(K θe), τI ≤ 2T, τD ≤ T, with T the plant's time scale (see `emtd3 --help`), K
-    /// its gain (K'T if integrating) and θe its half-rule delay, at least Δt].
+    /// Kp ≤ 4T/(K θe), τI ≤ 2T (10T integrating), τD ≤ T, with T the plant's time scale (see
+    /// `emtd3 --help`), K its gain (K'T if integrating) and θe the dead time of its half-rule
+    /// SOPDT (IPDT, underdamped) model, at least Δt].
     #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
     gain_box: Option<String>,
     /// What the derivative acts on: the measurement (no kick when the setpoint steps, what most
@@ -609,25 +610,15 @@ fn gain_box(a: &LoopArgs, p: &Plant) -> Result<GainBox, Failure> {
     if let Some(text) = &a.gain_box {
         return parse_box(text);
     }
-    let Ok(r) = Reduction::of(&p.tf) else {
-        return fail(
+    let t = p.t.max(p.dt);
+    pid_tune::benchmark::gain_box(&p.tf, t, p.dt).or_else(|e| match e {
+        TuneError::NotReducible { .. } => fail(
             "--box",
             "(default)",
-            "this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX",
-        );
-    };
-    let t = p.t.max(p.dt);
-    let theta = if r.integrating {
-        Ipdt::half_rule(&p.tf).map(|m| m.theta)
-    } else if r.complex.is_some() {
-        Underdamped::of(&p.tf).map(|m| m.theta)
-    } else {
-        Fopdt::half_rule(&p.tf).map(|m| m.theta)
-    };
-    let theta_e = theta.unwrap_or(r.theta).max(p.dt);
-    let k = if r.integrating { r.gain * t } else { r.gain };
-    GainBox::new([0.0; 3], [4.0 * t / (k * theta_e), 2.0 * t, t])
-        .or_else(|e| fail("--box", "(default)", format!("{e}; give --box KP_MAX,TI_MAX,TD_MAX")))
+            format!("{e}: this plant has no half-rule model to size a box from; give --box KP_MAX,TI_MAX,TD_MAX"),
+        ),
+        e => fail("--box", "(default)", format!("{e}; give --box KP_MAX,TI_MAX,TD_MAX")),
+    })
 }
 
 /// Gains on an edge of the box that `--box` could move: a gain at its top, or at a bottom above

@@ -6,7 +6,9 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 use emtd3_lab::out;
 use pid_plant::{ClosedLoop, Gains, Margins};
-use pid_tune::{ConstrainedOptimum, ConstrainedSearch, Grid, Objective, Spec, TuneError, find_constrained_optimum};
+use pid_tune::{
+    ConstrainedOptimum, ConstrainedSearch, Grid, Objective, Spec, TuneError, find_constrained_optimum_from,
+};
 use serde_json::json;
 
 use crate::{Failure, LoopArgs, fail, num};
@@ -214,6 +216,21 @@ fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, 
     }
 }
 
+/// The classical rules' gains on the plant (its model), and SIMC tuned to the spec's `Ms`: the
+/// constrained search's seeds, so that its answer is never worse than a rule that meets the spec.
+fn rule_seeds(p: &crate::Plant, lp: &ClosedLoop, spec: Spec) -> Vec<Gains> {
+    // A sampled loop has at least half an interval of delay.
+    let model = if p.tf.dead_time() >= p.dt / 2.0 { Ok(p.tf.clone()) } else { p.tf.clone().with_dead_time(p.dt / 2.0) };
+    let Ok(model) = model else { return Vec::new() };
+    let mut seeds: Vec<Gains> = pid_tune::tuning::Rule::ALL.iter().filter_map(|r| r.gains(&model).ok()).collect();
+    if let Some(ms) = spec.ms()
+        && let Ok(s) = pid_tune::simc_for_ms(lp, &model, ms)
+    {
+        seeds.push(s.gains);
+    }
+    seeds
+}
+
 /// `emtd3 optimum` but for the paper's problem.
 pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Option<usize>) -> Result<(), Failure> {
     let grid_points = grid_points.unwrap_or(40_000);
@@ -224,7 +241,8 @@ pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Opt
     let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
     let start = Instant::now();
     let spinner = crate::spinner(a.json, format!("searching {grid_points} grid points under {spec}"));
-    let opt = find_constrained_optimum(&lp, &b, &search);
+    let seeds = rule_seeds(&p, &lp, spec);
+    let opt = find_constrained_optimum_from(&lp, &b, &search, &seeds);
     spinner.finish_and_clear();
     let opt = opt.or_else(|e| search_failure(spec, grid_points, e))?;
     let seconds = start.elapsed().as_secs_f64();
@@ -235,6 +253,8 @@ pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Opt
     }
     let mut v = optimum_json(&opt, objective, spec);
     v["seconds"] = json!(seconds);
+    v["started_from"] =
+        json!(if opt.seed.is_some() { "a rule's gains (better than every grid point)" } else { "the grid" });
     v["box"] = json!({"low": b.low(), "high": b.high()});
     v["at_box_edge"] = json!(crate::box_edges(&b, opt.gains));
     v["dt"] = json!(lp.dt());

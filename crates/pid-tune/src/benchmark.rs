@@ -3,13 +3,15 @@
 //!
 //! **The loop rule.** With `T` the plant's average residence time (`T = D'(0)/D(0) − N'(0)/N(0)
 //! + θ`, the sum of its lags and delay minus its left-half-plane zeros' time constants, over the
-//! lags only for an integrating plant) and `θ_e` the effective delay of its half-rule model:
+//! lags only for an integrating plant):
 //! - `Δt = T/40`, shortened so that the dead time is a whole number of samples;
 //! - `K = 20 T/Δt` samples (twenty residence times), setpoint 1, starting at rest;
 //! - actuator `u ∈ [−10 u₁, 10 u₁]` with `u₁ = 1/K_p` (the steady input for `y = 1`) for a
 //!   self-regulating plant, `u₁ = 1/(K' T)` (the input that moves `y` by 1 in `T`) for an
 //!   integrating one;
-//! - gain box `Kp ∈ [0, 4 T/(K_p θ_e)]` (or `[0, 4/(K' θ_e)]`), `τI ∈ [0, 2T]`, `τD ∈ [0, T]`;
+//! - gain box `Kp ∈ [0, 4 T/(K_p θ_e)]` (or `[0, 4/(K' θ_e)]`), `τI ∈ [0, 2T]` (`[0, 10 T]`
+//!   integrating), `τD ∈ [0, T]`, with `θ_e` the dead time of the half-rule model a PID is tuned
+//!   on (SOPDT, IPDT or underdamped) ([`gain_box`]);
 //! - the PID of the crate's defaults (integral in seconds, derivative on the error, clamp-only
 //!   anti-windup).
 
@@ -102,6 +104,45 @@ pub fn batch() -> Result<Vec<BenchmarkPlant>> {
         TransferFunction::new(&[0.2], &[5.0, 1.0, 0.0])?.with_dead_time(3.0)?,
     );
     Ok(out)
+}
+
+/// The box rule (see the module docs) for `tf` with time scale `t`, sampled at `dt`:
+/// `Kp ≤ 4 T/(K θ_e)` (`4/(K' θ_e)` for an integrating plant), `τI ≤ 2T` (`10 T` integrating),
+/// `τD ≤ T`, with `θ_e` the dead time of the half-rule model a PID is tuned on (SOPDT, whose
+/// second lag the derivative cancels; IPDT; the underdamped model of a complex pair), at least
+/// `max(Δt, T/100)`. The box holds the constrained optimum of the setpoint-plus-load objective
+/// at `Ms ≤ 1.4`, `1.6` and `2.0` inside on every plant of the batch but where a PI controller
+/// (`τD = 0`) is best.
+///
+/// ```
+/// use pid_plant::TransferFunction;
+/// use pid_tune::benchmark::gain_box;
+/// // 1/(s+1)⁴: T = 4, the SOPDT half rule's θ = 1.5, so Kp ≤ 16/1.5.
+/// let b = gain_box(&TransferFunction::new(&[1.0], &[1.0, 4.0, 6.0, 4.0, 1.0])?, 4.0, 0.1)?;
+/// assert!((b.high()[0] - 16.0 / 1.5).abs() < 1e-12 && b.high()[1..] == [8.0, 4.0]);
+/// # Ok::<(), pid_tune::TuneError>(())
+/// ```
+pub fn gain_box(tf: &TransferFunction, t: f64, dt: f64) -> Result<GainBox> {
+    use crate::tuning::{Ipdt, Sopdt, Underdamped};
+    let r = Reduction::of(tf)?;
+    let theta = if r.integrating {
+        Ipdt::half_rule(tf)?.theta
+    } else if r.complex.is_some() {
+        Underdamped::of(tf)?.theta
+    } else {
+        Sopdt::half_rule(tf)?.theta
+    };
+    let theta_e = theta.max(dt).max(t / 100.0);
+    let (kp_max, ti_max) =
+        if r.integrating { (4.0 / (r.gain * theta_e), 10.0 * t) } else { (4.0 * t / (r.gain * theta_e), 2.0 * t) };
+    if !(kp_max.is_finite() && kp_max > 0.0) {
+        return Err(TuneError::InvalidParameter {
+            name: "gain box",
+            value: kp_max,
+            expected: "a plant whose gain and time scale size a finite box",
+        });
+    }
+    Ok(GainBox::new([0.0; 3], [kp_max, ti_max, t])?)
 }
 
 /// The average residence time of `tf` (see the module docs).
@@ -213,25 +254,16 @@ impl BenchmarkPlant {
     pub fn setup(&self) -> Result<(ClosedLoop, GainBox)> {
         let t = residence_time(&self.plant);
         let r = Reduction::of(&self.plant)?;
-        let theta_e = if r.integrating {
-            crate::tuning::Ipdt::half_rule(&self.plant)?.theta
-        } else {
-            crate::tuning::Fopdt::half_rule(&self.plant)?.theta
-        }
-        .max(t / 100.0);
         let (dt, horizon) = sampling(&self.plant)?;
-        let (u1, kp_max) = if r.integrating {
-            (1.0 / (r.gain * t), 4.0 / (r.gain * theta_e))
-        } else {
-            (1.0 / r.gain, 4.0 * t / (r.gain * theta_e))
-        };
-        if !(u1.is_finite() && kp_max.is_finite() && horizon > 0) {
+        let u1 = if r.integrating { 1.0 / (r.gain * t) } else { 1.0 / r.gain };
+        if !(u1.is_finite() && horizon > 0) {
             return Err(TuneError::InvalidParameter {
                 name: "benchmark plant",
                 value: t,
                 expected: "a finite time scale",
             });
         }
+        let bounds = gain_box(&self.plant, t, dt)?;
         let plant = DiscretePlant::new(&self.plant, dt, Discretisation::Zoh, DelayRounding::Nearest)?;
         let lp = ClosedLoop::new(
             plant,
@@ -240,7 +272,7 @@ impl BenchmarkPlant {
             Profile::constant(1.0)?,
             horizon,
         )?;
-        Ok((lp, GainBox::new([0.0; 3], [kp_max, 2.0 * t, t])?))
+        Ok((lp, bounds))
     }
 
     /// The plant's ISE optimum in its box: [`find_optimum`] with 250 000 grid points and the

@@ -62,5 +62,5 @@ pub use optimum::{
 };
 pub use robust::{
     ConstrainedOptimum, ConstrainedSearch, Evaluator, MsTunedSimc, Objective, Spec, TradeoffPoint,
-    find_constrained_optimum, simc_for_ms, tradeoff,
+    find_constrained_optimum, find_constrained_optimum_from, simc_for_ms, tradeoff,
 };

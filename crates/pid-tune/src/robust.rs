@@ -466,12 +466,14 @@ pub struct ConstrainedOptimum {
     /// that cost performance.
     pub active: Vec<&'static str>,
     /// The gains on the box's edge: `"kp"`, `"ti"`, `"td"` at the upper bound, `"kp low"`, … at
-    /// the lower (a larger box may do better).
+    /// a lower bound above 0 (a larger box may do better).
     pub on_edge: Vec<&'static str>,
-    /// The best feasible grid point and its value.
+    /// The best feasible grid point and its value (`+∞` if none: a seed started the polish).
     pub grid_gains: Gains,
     /// Its value.
     pub grid_value: f64,
+    /// The seed the polish started from, when one beat the grid ([`find_constrained_optimum_from`]).
+    pub seed: Option<usize>,
     /// Grid points.
     pub grid_points: usize,
     /// Objective runs, pruned or not (the grid's passes and the polish).
@@ -623,6 +625,34 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
     bounds: &GainBox,
     search: &ConstrainedSearch,
 ) -> Result<ConstrainedOptimum> {
+    find_constrained_optimum_from(lp, bounds, search, &[])
+}
+
+/// [`find_constrained_optimum`] with seeds: gains the caller already knows (a rule's, SIMC tuned
+/// to the spec's `Ms`, last week's). Each seed inside the box is run and, if it beats the grid's
+/// best, checked; the best feasible one starts the polish instead of the grid point. The answer
+/// is then never worse than the best feasible seed, where a spec's feasible region is too thin
+/// for the grid to land in (an integrating plant at `Ms ≤ 1.4`), and no grid point meeting the
+/// spec is no error when a seed does.
+///
+/// ```
+/// use pid_plant::paper;
+/// use pid_tune::{find_constrained_optimum_from, simc_for_ms, ConstrainedSearch, Grid, Objective, Spec};
+/// let lp = paper::closed_loop()?;
+/// let simc = simc_for_ms(&lp, &paper::plant()?, 1.4)?;
+/// let mut search = ConstrainedSearch::new(Objective::Iae, Spec::robust());
+/// search.grid = Grid::Points(64); // a grid too coarse to meet Ms ≤ 1.4 well
+/// let opt = find_constrained_optimum_from(&lp, &paper::case_i_box(), &search, &[simc.gains])?;
+/// let mut ev = Objective::Iae.evaluator(&lp)?;
+/// assert!(opt.value <= ev.value(simc.gains) && opt.margins.ms <= 1.4);
+/// # Ok::<(), pid_tune::TuneError>(())
+/// ```
+pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
+    lp: &ClosedLoop<P>,
+    bounds: &GainBox,
+    search: &ConstrainedSearch,
+    seeds: &[Gains],
+) -> Result<ConstrainedOptimum> {
     search.objective.validate()?;
     let fr = lp.frequency_response(search.frequency_points)?;
     let layout = Layout::new(&search.grid, bounds)?;
@@ -650,19 +680,38 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         (best, margin_evaluations) = (again, margin_evaluations + checks);
         evaluations += grid_points;
     }
-    let Some((grid_value, idx)) = best else {
+    let grid = match best {
+        Some((v, idx)) => Some((v, bounds.gains(layout.point(idx))?)),
+        None => None,
+    };
+    // The caller's seeds: one that beats the grid's best and meets the spec starts the polish.
+    let (mut start, mut seed) = (grid, None);
+    let mut ev = evaluator.clone();
+    for (k, &g) in seeds.iter().enumerate() {
+        if !bounds.contains(g.to_array()) {
+            continue;
+        }
+        let v = ev.value(g);
+        evaluations += 1;
+        if start.is_none_or(|(best, _)| v < best) {
+            margin_evaluations += 1;
+            if spec.satisfied_by(&fr.margins(g, &options)) {
+                (start, seed) = (Some((v, g)), Some(k));
+            }
+        }
+    }
+    let Some((start_value, start_gains)) = start else {
         // Every point of a small grid, every fourth along each axis of a large one.
         let stride = if grid_points <= 20_000 { 1 } else { PASS_STRIDES[0] };
         let least_violation = pass.least_violation(stride);
         return Err(TuneError::SpecInfeasible { spec: spec.to_string(), points: grid_points, least_violation });
     };
-    let grid_point = layout.point(idx);
-    let grid_gains = bounds.gains(grid_point)?;
-    let (mut gains, mut value) = (grid_gains, grid_value);
+    let (grid_value, grid_gains) = grid.unwrap_or((f64::INFINITY, start_gains));
+    let (mut gains, mut value) = (start_gains, start_value);
     if let Some(nm_options) = search.refine {
         // 3. The polish (see `polish`).
         let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
-        let (v, g, runs, checks) = polish(&problem, grid_gains, grid_value, step, nm_options)?;
+        let (v, g, runs, checks) = polish(&problem, start_gains, start_value, step, nm_options)?;
         evaluations += runs;
         margin_evaluations += checks;
         if v < value {
@@ -678,7 +727,8 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         if hi[i] > lo[i] && (hi[i] - x[i]) <= 1e-6 * span {
             on_edge.push(name);
         }
-        if hi[i] > lo[i] && (x[i] - lo[i]) <= 1e-6 * span && i != 0 {
+        // A lower edge at 0 is no limit of the box (no derivative: a PI controller).
+        if hi[i] > lo[i] && lo[i] > 0.0 && (x[i] - lo[i]) <= 1e-6 * span {
             on_edge.push(["kp low", "ti low", "td low"][i]);
         }
     }
@@ -690,6 +740,7 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
         on_edge,
         grid_gains,
         grid_value,
+        seed,
         grid_points,
         evaluations,
         margin_evaluations,

@@ -103,7 +103,10 @@ fn every_batch_plant_gets_its_loop_by_the_stated_rule() {
         assert_relative_eq!(lp.plant().delay_samples() as f64 * lp.dt(), p.plant.dead_time(), max_relative = 1e-12);
         assert!((lp.horizon() as f64 * lp.dt() - 20.0 * t).abs() <= lp.dt(), "{}", p.name);
         assert!(lp.dt() <= t / 40.0 * (1.0 + 1e-12), "{}", p.name);
-        assert_eq!(b.high()[1..], [2.0 * t, t]);
+        // τI up to 2T, 10T for an integrating plant (its optimum under a spec wants more).
+        let integrating = pid_tune::tuning::Reduction::of(&p.plant).unwrap().integrating;
+        assert_eq!(b.high()[1..], [if integrating { 10.0 } else { 2.0 } * t, t], "{}", p.name);
+        assert_eq!(b, benchmark::gain_box(&p.plant, t, lp.dt()).unwrap());
     }
 }
 
