@@ -12,7 +12,8 @@
 //! grid points and its polish) with its margins, its active constraints and whether it lies on
 //! the box's edge; and for each rule (from the true plant, and SIMC with `τc` tuned to the bound)
 //! its `Ms` and its ratio `objective / objective_optimum`, a rule whose `Ms` breaks the bound
-//! marked. Writes `tradeoff_batch.{svg,png}`, the trade-off curves of four plants, into `--out`.
+//! marked. Writes `tradeoff_batch.{svg,png}`, the trade-off curves of four plants (each bound's
+//! search seeded with SIMC tuned to it), into `--out`.
 
 use std::path::PathBuf;
 
@@ -20,7 +21,9 @@ use emtd3_lab::LabError;
 use emtd3_lab::plot::{Axes, Series, line_chart};
 use pid_plant::{ClosedLoop, Gains, Margins};
 use pid_tune::tuning::Rule;
-use pid_tune::{ConstrainedSearch, Objective, Spec, benchmark, find_constrained_optimum, simc_for_ms, tradeoff};
+use pid_tune::{
+    ConstrainedSearch, Objective, Spec, benchmark, find_constrained_optimum, find_constrained_optimum_from, simc_for_ms,
+};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -208,7 +211,8 @@ fn print_markdown(rows: &[Row]) {
     }
 }
 
-/// The trade-off curves of four plants, each relative to its own value at `Ms ≤ 2.0`.
+/// The trade-off curves of four plants, each relative to its own value at `Ms ≤ 2.0`, each bound's
+/// optimum seeded with SIMC tuned to it.
 fn figure(batch: &[benchmark::BenchmarkPlant], out: &std::path::Path) -> Result<(), LabError> {
     let ms: Vec<f64> = (0..=12).map(|k| 1.2 + 0.1 * k as f64).collect();
     let picks = ["p1_t1", "p2_t10", "p3_n4", "p5_a1"];
@@ -218,12 +222,25 @@ fn figure(batch: &[benchmark::BenchmarkPlant], out: &std::path::Path) -> Result<
         .map(|p| -> Result<(String, Vec<(f64, f64)>), LabError> {
             let (lp, b) = p.setup()?;
             let (objective, _) = objective_of(&lp);
-            let search = ConstrainedSearch::new(objective, Spec::none());
-            let curve = tradeoff(&lp, &b, &search, &ms)?;
-            let reference = curve.iter().find(|c| (c.ms_bound - 2.0).abs() < 1e-9).and_then(|c| c.optimum.as_ref());
-            let reference = reference.map_or(1.0, |o| o.value);
-            let points =
-                curve.iter().filter_map(|c| c.optimum.as_ref().map(|o| (c.ms_bound, o.value / reference))).collect();
+            let model = if p.plant.dead_time() >= lp.dt() / 2.0 {
+                p.plant.clone()
+            } else {
+                p.plant.clone().with_dead_time(lp.dt() / 2.0)?
+            };
+            // Each bound's optimum seeded with SIMC tuned to it: at Ms ≤ 1.2 the feasible
+            // region of some plants is thinner than the grid.
+            let mut curve = Vec::new();
+            for &bound in &ms {
+                let search = ConstrainedSearch::new(objective, Spec::none().with_ms(bound)?);
+                let seeds: Vec<Gains> = simc_for_ms(&lp, &model, bound).map(|s| vec![s.gains]).unwrap_or_default();
+                match find_constrained_optimum_from(&lp, &b, &search, &seeds) {
+                    Ok(o) => curve.push((bound, o.value)),
+                    Err(pid_tune::TuneError::SpecInfeasible { .. }) => {}
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            let reference = curve.iter().find(|c| (c.0 - 2.0).abs() < 1e-9).map_or(1.0, |c| c.1);
+            let points = curve.iter().map(|&(m, v)| (m, v / reference)).collect();
             Ok((p.formula.clone(), points))
         })
         .collect::<Result<Vec<_>, _>>()?;

@@ -301,9 +301,22 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
     let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
     let spinner =
         crate::spinner(a.json, format!("{} constrained optima of {grid_points} grid points", ms_values.len()));
-    let curve = pid_tune::tradeoff(&lp, &b, &search, ms_values);
+    // Each bound's search seeded with the rules and SIMC tuned to it (see `rule_seeds`).
+    let mut curve = Vec::with_capacity(ms_values.len());
+    for &ms in ms_values {
+        let spec = spec.with_ms(ms).or_else(|e| fail("--ms-values", num(ms), e))?;
+        let s = ConstrainedSearch { spec, ..search };
+        let optimum = match find_constrained_optimum_from(&lp, &b, &s, &rule_seeds(&p, &lp, spec)) {
+            Ok(o) => Some(o),
+            Err(TuneError::SpecInfeasible { .. }) => None,
+            Err(e) => {
+                spinner.finish_and_clear();
+                return search_failure(spec, grid_points, e);
+            }
+        };
+        curve.push(pid_tune::TradeoffPoint { ms_bound: ms, optimum });
+    }
     spinner.finish_and_clear();
-    let curve = curve.or_else(|e| search_failure(spec, grid_points, e))?;
     let rows: Vec<serde_json::Value> = curve
         .iter()
         .map(|pt| match &pt.optimum {

@@ -1,9 +1,9 @@
 //! The standard benchmark batch of Åström & Hägglund, "Benchmark systems for PID control"
 //! (IFAC PID'00), as data, each plant with its loop chosen by one stated rule.
 //!
-//! **The loop rule.** With `T` the plant's average residence time (`T = D'(0)/D(0) − N'(0)/N(0)
-//! + θ`, the sum of its lags and delay minus its left-half-plane zeros' time constants, over the
-//! lags only for an integrating plant):
+//! **The loop rule.** With `T` the plant's average residence time,
+//! `T = D'(0)/D(0) − N'(0)/N(0) + θ` (the sum of its lags and delay minus its left-half-plane
+//! zeros' time constants, over the lags only for an integrating plant):
 //! - `Δt = T/40`, shortened so that the dead time is a whole number of samples;
 //! - `K = 20 T/Δt` samples (twenty residence times), setpoint 1, starting at rest;
 //! - actuator `u ∈ [−10 u₁, 10 u₁]` with `u₁ = 1/K_p` (the steady input for `y = 1`) for a
