@@ -115,7 +115,7 @@ struct LoopArgs {
     /// Gain box of optimum and tune, "KP_MAX,TI_MAX,TD_MAX" or "lo:hi,lo:hi,lo:hi" [default:
     /// Kp ≤ 4T/(K θe), τI ≤ 2T (10T integrating), τD ≤ T, with T the plant's time scale (see
     /// `emtd3 --help`), K its gain (K'T if integrating) and θe the dead time of its half-rule
-    /// SOPDT (IPDT, underdamped) model, at least Δt].
+    /// SOPDT (IPDT, underdamped) model, at least Δt and T/100].
     #[arg(long = "box", value_name = "BOX", allow_hyphen_values = true)]
     gain_box: Option<String>,
     /// What the derivative acts on: the measurement (no kick when the setpoint steps, what most
@@ -831,7 +831,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Optimum { lp: a, robust: r, grid_points } if !r.is_paper_problem() => {
             robust::constrained_optimum(&a, &r, grid_points)
         }
-        Command::Optimum { lp: a, grid_points, .. } => {
+        Command::Optimum { lp: a, grid_points, robust: r } => {
+            if let Some(load) = r.load {
+                return fail("--load", num(load), "is the load step of --objective load or both; add one of them");
+            }
             let grid_points = grid_points.unwrap_or(1_000_000);
             let p = plant(&a)?;
             let mut lp = closed_loop(&a, &p)?;
@@ -867,8 +870,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             plot(&a, &mut lp, &[("optimum", opt.gains)])
         }
         Command::Margins { lp: a, gains: g } => {
+            unused(
+                &[
+                    (a.samples.is_some(), "--samples"),
+                    (a.setpoint.is_some(), "--setpoint"),
+                    (a.u_min.is_some(), "--u-min"),
+                    (a.u_max.is_some(), "--u-max"),
+                ],
+                "the margins are of the linear loop: no run, no setpoint, no actuator limits",
+            )?;
             let Run { lp, gains: g, .. } = run_once(&a, &g, "margins")?;
-            let m = lp.margins(g).or_else(|e| fail("--tf", "", e))?;
+            let m = lp.margins(g).or_else(|e| fail("--tf/--num/--step-data", "", e))?;
             print(
                 a.json,
                 json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "margins": robust::margins_json(Some(&m)),

@@ -106,12 +106,25 @@ impl RobustArgs {
     }
 
     /// The objective, its load step `default_load` unless --load gives one.
-    pub(crate) fn objective(&self, default_load: f64) -> Result<Objective, Failure> {
+    pub(crate) fn objective(&self, default_load: Option<f64>) -> Result<Objective, Failure> {
         let kind = self.objective.unwrap_or(ObjectiveKind::Both);
-        let load = self.load.unwrap_or(default_load);
-        if self.load.is_some() && !matches!(kind, ObjectiveKind::Load | ObjectiveKind::Both) {
+        let has_load = matches!(kind, ObjectiveKind::Load | ObjectiveKind::Both);
+        if let Some(load) = self.load
+            && !has_load
+        {
             return fail("--load", num(load), "is the load step of --objective load or both; add one of them");
         }
+        let load = match (self.load, default_load) {
+            (Some(load), _) | (None, Some(load)) => load,
+            (None, None) if has_load => {
+                return fail(
+                    "--load",
+                    "(default)",
+                    "the default load step is the steady input the setpoint needs, none at --setpoint 0: give --load SIZE",
+                );
+            }
+            (None, None) => 1.0, // unused by ise and iae
+        };
         let o = match kind {
             ObjectiveKind::Ise => Objective::Ise,
             ObjectiveKind::Iae => Objective::Iae,
@@ -202,8 +215,10 @@ impl RuleRows {
 }
 
 /// The default load step: the steady input the setpoint needs (`u₁`, the actuator rule's unit).
-fn default_load(a: &LoopArgs, p: &crate::Plant) -> f64 {
-    crate::steady_input(p, a.setpoint.unwrap_or(1.0))
+/// `None` at `--setpoint 0`, where there is no such input.
+fn default_load(a: &LoopArgs, p: &crate::Plant) -> Option<f64> {
+    let setpoint = a.setpoint.unwrap_or(1.0);
+    (setpoint != 0.0).then(|| crate::steady_input(p, setpoint)).filter(|u| u.is_finite() && *u > f64::MIN_POSITIVE)
 }
 
 /// Why a constrained search failed, as the flag to change.
@@ -253,8 +268,8 @@ pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Opt
     }
     let mut v = optimum_json(&opt, objective, spec);
     v["seconds"] = json!(seconds);
-    v["started_from"] =
-        json!(if opt.seed.is_some() { "a rule's gains (better than every grid point)" } else { "the grid" });
+    // Whether a rule's gains beat every grid point (the polish then ran from both).
+    v["seed_beat_grid"] = json!(opt.seed.is_some());
     v["box"] = json!({"low": b.low(), "high": b.high()});
     v["at_box_edge"] = json!(crate::box_edges(&b, opt.gains));
     v["dt"] = json!(lp.dt());
@@ -317,6 +332,14 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
         curve.push(pid_tune::TradeoffPoint { ms_bound: ms, optimum });
     }
     spinner.finish_and_clear();
+    if curve.iter().all(|p| p.optimum.is_none()) {
+        let list: Vec<String> = ms_values.iter().map(|&m| num(m)).collect();
+        return fail(
+            "--ms-values",
+            list.join(","),
+            "no gains in the box meet any of these bounds; loosen them or widen --box",
+        );
+    }
     let rows: Vec<serde_json::Value> = curve
         .iter()
         .map(|pt| match &pt.optimum {

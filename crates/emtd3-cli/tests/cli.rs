@@ -409,6 +409,11 @@ fn bad_robustness_arguments_name_their_flag() {
         (&["--pm", "120"][..], "--pm"),
         (&["--objective", "ise", "--load", "2"][..], "--load"),
         (&["--filter", "-1"][..], "--filter"),
+        (&["--filter", "nan"][..], "--filter"),
+        // The paper's problem has no load: refused, not ignored.
+        (&["--objective", "ise", "--robustness", "none", "--load", "2"][..], "--load"),
+        // At setpoint 0 there is no steady input to size the default load by.
+        (&["--setpoint", "0", "--u-min", "-5", "--u-max", "5"][..], "--load"),
         (&["--objective", "load", "--load", "0"][..], "--load"),
         // Kp = 0 meets every spec (no feedback, S = 1): a box without it can meet none.
         (&["--ms", "1.0001", "--box", "1:20,0:30,0:5", "--grid-points", "100"][..], "--robustness/--ms"),
@@ -431,4 +436,16 @@ fn margins_and_tradeoff_plot_their_figures() {
         assert!(len > 1000, "{f}: {len} bytes");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn margins_and_tradeoff_refuse_what_they_cannot_use_or_find() {
+    let out = emtd3(&[&["margins"][..], &LAG, &["--kp", "1", "--ti", "5", "--samples", "10"]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && err.contains("--samples"), "{err}");
+    // No gains in a box without Kp = 0 meet Ms ≤ 1.001: an error, not an empty curve.
+    let args = ["--box", "1:20,0:30,0:5", "--ms-values", "1.001", "--grid-points", "100"];
+    let out = emtd3(&[&["tradeoff"][..], &LAG, &args].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && err.contains("--ms-values"), "{err}");
 }

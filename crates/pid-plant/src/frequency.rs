@@ -490,7 +490,11 @@ impl FrequencyResponse {
                 gm = Some((last.norm(), w));
             }
         }
-        let stable = if self.on_circle {
+        let stable = if c.kp == 0.0 && c.ki == 0.0 && c.kd == 0.0 {
+            // No feedback: L ≡ 0 hides the plant's poles from the count, and the loop is the
+            // plant itself, stable only if every pole is strictly inside the circle.
+            self.unstable_poles == 0 && self.integrators == 0 && !self.on_circle
+        } else if self.on_circle {
             closed_loop_stable(&self.plant, &c)
         } else {
             // The Nyquist criterion on the unit circle, indented outside each pole at z = 1: the

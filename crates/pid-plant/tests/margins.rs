@@ -228,12 +228,14 @@ proptest! {
         k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.05f64..1.0, theta in 0.05f64..5.0,
         kp in 0.0f64..10.0, ti in 0.3f64..40.0, td in 0.0f64..3.0, filter in prop::option::of(0.01f64..1.0),
         ms in 1.0f64..3.0, mt in prop::option::of(1.0f64..3.0), mks in prop::option::of(0.1f64..30.0),
-        start in 0usize..3000,
+        start in 0usize..3000, ratio in any::<bool>(),
     ) {
         let dt = (t1 / 20.0).min(0.5);
         let plant = sopdt(k, t1, r * t1, theta, dt);
         let fr = FrequencyResponse::of(&plant, 500).unwrap();
-        let options = PidOptions { derivative_filter: filter.map(DerivativeFilter::Time), ..PidOptions::default() };
+        // A fixed T_f, or T_f = τD/N with N from 1 to 100.
+        let filter = filter.map(|f| if ratio { DerivativeFilter::Ratio(1.0 / f) } else { DerivativeFilter::Time(f) });
+        let options = PidOptions { derivative_filter: filter, ..PidOptions::default() };
         let gains = Gains::new(kp, ti, td).unwrap();
         let bounds = PeakBounds { ms, mt: mt.unwrap_or(f64::INFINITY), mks: mks.unwrap_or(f64::INFINITY) };
         let grid = fr.loop_response(gains, &options);
@@ -255,5 +257,28 @@ proptest! {
             }
             None => prop_assert!(!grid.iter().any(breaks), "a grid frequency breaks a bound"),
         }
+    }
+}
+
+#[test]
+fn no_control_is_stable_only_on_a_stable_plant() {
+    // Kp = 0 (so Ki = Kd = 0): the loop is the plant itself. The count of 1 + L's winding sees
+    // none of the plant's poles then; the margins must not call an integrator stable.
+    let gains = Gains::new(0.0, 1.0, 0.0).unwrap();
+    let integrating = TransferFunction::new(&[1.0], &[1.0, 1.0, 0.0]).unwrap().with_dead_time(0.5).unwrap();
+    let lag = TransferFunction::new(&[1.0], &[1.0, 1.0]).unwrap().with_dead_time(0.5).unwrap();
+    let unstable = TransferFunction::new(&[1.0], &[1.0, -1.0]).unwrap();
+    for (g, want) in [(&integrating, false), (&lag, true), (&unstable, false)] {
+        let plant = DiscretePlant::new(g, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let fr = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap();
+        let m = fr.margins(gains, &PidOptions::default());
+        assert_eq!(m.stable, want, "{g:?}");
+        // The closed-loop poles say the same.
+        let radius = closed_loop_poles(&plant, gains, &PidOptions::default())
+            .unwrap()
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max);
+        assert_eq!(radius < 1.0 - 1e-12, want, "{g:?}: radius {radius}");
     }
 }

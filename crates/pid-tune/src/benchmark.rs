@@ -110,9 +110,9 @@ pub fn batch() -> Result<Vec<BenchmarkPlant>> {
 /// `Kp ≤ 4 T/(K θ_e)` (`4/(K' θ_e)` for an integrating plant), `τI ≤ 2T` (`10 T` integrating),
 /// `τD ≤ T`, with `θ_e` the dead time of the half-rule model a PID is tuned on (SOPDT, whose
 /// second lag the derivative cancels; IPDT; the underdamped model of a complex pair), at least
-/// `max(Δt, T/100)`. The box holds the constrained optimum of the setpoint-plus-load objective
-/// at `Ms ≤ 1.4`, `1.6` and `2.0` inside on every plant of the batch but where a PI controller
-/// (`τD = 0`) is best.
+/// `max(Δt, T/100)`. The constrained optimum of the setpoint-plus-load objective at `Ms ≤ 1.4`,
+/// `1.6` and `2.0` is inside it on every plant of the batch but one (`e^{−s}/(1 + 100s)` at
+/// `Ms ≤ 2.0`, `τI = 2T`, on a flat valley).
 ///
 /// ```
 /// use pid_plant::TransferFunction;

@@ -124,9 +124,26 @@ impl fmt::Display for Objective {
         match self {
             Objective::Ise => f.write_str("setpoint ISE"),
             Objective::Iae => f.write_str("setpoint IAE"),
-            Objective::Load { size } => write!(f, "load IAE (step {size})"),
-            Objective::Both { load } => write!(f, "setpoint IAE + load IAE (step {load})"),
+            Objective::Load { size } => write!(f, "load IAE (step {})", short(*size)),
+            Objective::Both { load } => write!(f, "setpoint IAE + load IAE (step {})", short(*load)),
         }
+    }
+}
+
+/// A bound on `Σ e² Δt` as a bound on the run's own `Σ e²`, a few ulps loose: `(s Δt)/Δt` can
+/// round below `s`, and a run whose value is the bound must not be stopped (the value itself is
+/// compared with the bound afterwards, in its own units).
+fn raw_bound(bound: f64, dt: f64) -> f64 {
+    bound / dt * (1.0 + 8.0 * f64::EPSILON)
+}
+
+/// A number in a few significant digits (a load step of `1e-300` is not 300 digits long).
+fn short(x: f64) -> String {
+    if x != 0.0 && !(1e-3..1e6).contains(&x.abs()) {
+        format!("{x:.4e}")
+    } else {
+        let s = format!("{x:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     }
 }
 
@@ -157,7 +174,7 @@ impl<P: Plant> Evaluator<P> {
             _ => f64::INFINITY,
         };
         let v = match self.objective {
-            Objective::Ise => match self.setpoint.simulate_bounded(gains, &mut self.traj, bound / dt) {
+            Objective::Ise => match self.setpoint.simulate_bounded(gains, &mut self.traj, raw_bound(bound, dt)) {
                 Ok(Some(ise)) => ise * dt,
                 _ => f64::INFINITY,
             },
@@ -177,7 +194,7 @@ impl<P: Plant> Evaluator<P> {
     fn bounded_lanes(&mut self, gains: &[Gains], bound: f64, out: &mut [f64]) {
         let dt = self.setpoint.dt();
         let simd = self.objective == Objective::Ise
-            && matches!(self.setpoint.simd_lanes(gains, bound / dt, &mut self.ring, out), Ok(true));
+            && matches!(self.setpoint.simd_lanes(gains, raw_bound(bound, dt), &mut self.ring, out), Ok(true));
         for (o, &g) in out.iter_mut().zip(gains) {
             *o = if simd && !o.is_nan() {
                 let v = *o * dt;
@@ -383,6 +400,12 @@ impl Spec {
     }
 
     /// The spec's peak bounds (`+∞` where it has none), for [`FrequencyResponse::exceeds`].
+    ///
+    /// ```
+    /// let b = pid_tune::Spec::balanced().with_mks(20.0)?.peak_bounds();
+    /// assert_eq!((b.ms, b.mt, b.mks), (1.6, f64::INFINITY, 20.0));
+    /// # Ok::<(), pid_tune::TuneError>(())
+    /// ```
     pub fn peak_bounds(&self) -> PeakBounds {
         let inf = f64::INFINITY;
         PeakBounds { ms: self.ms.unwrap_or(inf), mt: self.mt.unwrap_or(inf), mks: self.mks.unwrap_or(inf) }
@@ -472,7 +495,8 @@ pub struct ConstrainedOptimum {
     pub grid_gains: Gains,
     /// Its value.
     pub grid_value: f64,
-    /// The seed the polish started from, when one beat the grid ([`find_constrained_optimum_from`]).
+    /// The best seed, when one beat the grid's best point: the polish ran from it as well as
+    /// from the grid's point ([`find_constrained_optimum_from`]).
     pub seed: Option<usize>,
     /// Grid points.
     pub grid_points: usize,
@@ -630,10 +654,10 @@ pub fn find_constrained_optimum<P: Plant + Clone + Send + Sync>(
 
 /// [`find_constrained_optimum`] with seeds: gains the caller already knows (a rule's, SIMC tuned
 /// to the spec's `Ms`, last week's). Each seed inside the box is run and, if it beats the grid's
-/// best, checked; the best feasible one starts the polish instead of the grid point. The answer
-/// is then never worse than the best feasible seed, where a spec's feasible region is too thin
-/// for the grid to land in (an integrating plant at `Ms ≤ 1.4`), and no grid point meeting the
-/// spec is no error when a seed does.
+/// best, checked; the polish runs from the best feasible one as well as from the grid's point,
+/// and the better answer is kept. The answer is then never worse than the unseeded search's nor
+/// than the best feasible seed — where a spec's feasible region is too thin for the grid to land
+/// in, a seed finds it — and no grid point meeting the spec is no error when a seed does.
 ///
 /// ```
 /// use pid_plant::paper;
@@ -669,22 +693,16 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         let (found, checks) = pass.first_feasible(&pass.candidates(stride, bound));
         margin_evaluations += checks;
         evaluations += dims.iter().map(|&d| d.div_ceil(stride)).product::<usize>();
+        // A pass's best bounds the next, which contains it: it can only be found again or beaten.
         if let Some((v, _)) = found {
-            bound = v;
+            (bound, best) = (v, found);
         }
-        best = found;
-    }
-    if best.is_none() && bound.is_finite() {
-        // Only a plant whose runs differ from one run to the next (a noisy sensor) gets here.
-        let (again, checks) = pass.first_feasible(&pass.candidates(1, f64::INFINITY));
-        (best, margin_evaluations) = (again, margin_evaluations + checks);
-        evaluations += grid_points;
     }
     let grid = match best {
         Some((v, idx)) => Some((v, bounds.gains(layout.point(idx))?)),
         None => None,
     };
-    // The caller's seeds: one that beats the grid's best and meets the spec starts the polish.
+    // The caller's seeds: the best that beats the grid's best and meets the spec is polished too.
     let (mut start, mut seed) = (grid, None);
     let mut ev = evaluator.clone();
     for (k, &g) in seeds.iter().enumerate() {
@@ -709,13 +727,18 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
     let (grid_value, grid_gains) = grid.unwrap_or((f64::INFINITY, start_gains));
     let (mut gains, mut value) = (start_gains, start_value);
     if let Some(nm_options) = search.refine {
-        // 3. The polish (see `polish`).
+        // 3. The polish (see `polish`), from the grid's best and from the best seed when that
+        // beat it: a seed on a bound (SIMC tuned to the spec's Ms) can pin a simplex that the
+        // grid's point would not; the better answer is kept (the grid's on a tie).
         let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
-        let (v, g, runs, checks) = polish(&problem, start_gains, start_value, step, nm_options)?;
-        evaluations += runs;
-        margin_evaluations += checks;
-        if v < value {
-            (value, gains) = (v, g);
+        let starts = [grid.filter(|_| seed.is_some()), Some((start_value, start_gains))];
+        for (v0, g0) in starts.into_iter().flatten() {
+            let (v, g, runs, checks) = polish(&problem, g0, v0, step, nm_options)?;
+            evaluations += runs;
+            margin_evaluations += checks;
+            if v < value {
+                (value, gains) = (v, g);
+            }
         }
     }
     let margins = fr.margins(gains, &options);

@@ -135,29 +135,54 @@ fn the_constrained_optimum_meets_its_spec_and_no_feasible_grid_point_beats_it() 
             }
         }
         assert_eq!(opt.grid_value, best, "{objective:?}");
-        // The unconstrained loop does better or equal: the spec has a price.
-        if spec.ms().is_some() {
-            assert!(!opt.active.is_empty() || opt.margins.ms < spec.ms().unwrap());
+        // The spec has a price: the same search without it does at least as well, and where it
+        // does strictly better the bound is active.
+        let free = find_constrained_optimum(&lp, &b, &ConstrainedSearch { spec: Spec::none(), ..search }).unwrap();
+        assert!(free.value <= opt.value, "{objective:?}: {} > {}", free.value, opt.value);
+        if free.value < opt.value * (1.0 - 1e-6) && free.margins.ms > spec.ms().unwrap_or(f64::INFINITY) {
+            assert!(opt.active.contains(&"ms"), "{objective:?}: {:?} {:?}", opt.active, opt.margins);
         }
+    }
+}
+
+#[test]
+fn seeds_never_make_the_answer_worse_and_find_what_a_coarse_grid_misses() {
+    let lp = lag_loop();
+    let model = TransferFunction::fopdt(1.0, 10.0, 1.0).unwrap();
+    for (objective, points) in [(Objective::Both { load: 1.0 }, 64), (Objective::Ise, 1000), (Objective::Iae, 8)] {
+        let spec = Spec::robust();
+        let search = ConstrainedSearch { grid: Grid::Points(points), ..ConstrainedSearch::new(objective, spec) };
+        let simc = simc_for_ms(&lp, &model, 1.4).unwrap();
+        let plain = find_constrained_optimum(&lp, &small_box(), &search).unwrap();
+        let seeded = find_constrained_optimum_from(&lp, &small_box(), &search, &[simc.gains]).unwrap();
+        assert!(seeded.value <= plain.value, "{objective:?}: {} > {}", seeded.value, plain.value);
+        let mut ev = objective.evaluator(&lp).unwrap();
+        if small_box().contains(simc.gains.to_array()) {
+            assert!(seeded.value <= ev.value(simc.gains), "{objective:?}");
+        }
+        assert!(seeded.margins.stable && seeded.margins.ms <= 1.4, "{objective:?}: {:?}", seeded.margins);
     }
 }
 
 #[test]
 fn the_constrained_optimum_is_the_same_bits_on_one_thread_and_on_two() {
     let lp = lag_loop();
-    let mut search = ConstrainedSearch::new(Objective::Both { load: 1.0 }, Spec::balanced());
-    search.grid = Grid::Points(2000);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| find_constrained_optimum(&lp, &small_box(), &search).unwrap())
-    };
-    let (a, b) = (run(1), run(2));
-    assert_eq!(a.gains, b.gains);
-    assert_eq!(a.value.to_bits(), b.value.to_bits());
-    assert_eq!(a.margin_evaluations, b.margin_evaluations);
+    // Both runs one by one; setpoint ISE in SIMD lanes.
+    for objective in [Objective::Both { load: 1.0 }, Objective::Ise] {
+        let mut search = ConstrainedSearch::new(objective, Spec::balanced());
+        search.grid = Grid::Points(2000);
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| find_constrained_optimum(&lp, &small_box(), &search).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.gains, b.gains, "{objective:?}");
+        assert_eq!(a.value.to_bits(), b.value.to_bits(), "{objective:?}");
+        assert_eq!(a.margin_evaluations, b.margin_evaluations, "{objective:?}");
+    }
 }
 
 #[test]
