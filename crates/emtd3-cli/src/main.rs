@@ -1335,7 +1335,7 @@ fn tune(
     let m = robust::margins_of(&lp, gains);
     let ise = ise * lp.dt(); // the integral, Σ e² Δt
     let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
-                   "margins": robust::margins_json(m.as_ref()),
+                   "objective": {"kind": "ise", "value": ise}, "margins": robust::margins_json(m.as_ref()),
                    "seconds": seconds, "at_box_edge": edges, "dt": lp.dt(), "samples": lp.horizon()});
     print(a.json, v, || {
         out!("{}", loop_line(&lp));

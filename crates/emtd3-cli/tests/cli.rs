@@ -92,9 +92,11 @@ fn tune_runs_every_method_within_its_budget() {
         // The pretrained policy chooses from its own range (no --box).
         let b: &[&str] = if method == "pretrained" { &[] } else { &["--box", "15,15,10"] };
         let v = json(&with("tune", &[&["--method", method, "--budget", budget, "--json"], b].concat()));
-        for key in ["method", "kp", "ti", "td", "ise", "runs", "seconds"] {
+        for key in ["method", "kp", "ti", "td", "ise", "runs", "seconds", "margins", "objective"] {
             assert!(v.get(key).is_some(), "{method} lacks {key}");
         }
+        assert_eq!(v["objective"]["kind"], "ise");
+        assert!(v["margins"]["ms"].as_f64().is_some_and(|ms| ms > 0.5), "{v}");
         assert_eq!(v["runs"].as_u64().unwrap(), budget.parse::<u64>().unwrap(), "{method}");
         assert!(v["ise"].as_f64().unwrap().is_finite(), "{v}");
     }
