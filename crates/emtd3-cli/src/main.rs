@@ -1208,7 +1208,7 @@ fn tune(
         return fail("--seed", "", "this method draws nothing at random; --seed is for emtd3, td3, sac and random");
     }
     let seed = seed.unwrap_or(0);
-    if budget == 0 || budget > 1_000_000 {
+    if budget == 0 || budget > pid_tune::MAX_BUDGET as u64 {
         return fail("--budget", budget, "from 1 to 1000000 closed-loop runs");
     }
     let n = usize::try_from(budget).or_else(|_| fail("--budget", budget, "too large"))?;

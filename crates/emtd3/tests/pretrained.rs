@@ -308,13 +308,17 @@ fn tune_refuses_bad_options_and_plants_it_cannot_scale_by_name() {
     let policy = PretrainedPolicy::embedded().unwrap();
     let (lp, _) = family_loop(&member());
     let name = |r: Result<PretrainedTune, Emtd3Error>| match r {
-        // The options are the tuner's own; the bump test's scales are pid-tune's.
+        // The options are the tuner's own (a configuration); the loop's headroom is the loop's;
+        // the bump test's scales are pid-tune's.
+        Err(Emtd3Error::InvalidConfig { what, .. }) => what,
         Err(Emtd3Error::Plant(PlantError::InvalidParameter { name, .. })) => name,
         Err(Emtd3Error::Tune(pid_tune::TuneError::InvalidParameter { name, .. })) => name,
         other => panic!("{other:?}"),
     };
     let o = PretrainedOptions::new(1.0, 5);
     assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { budget: 0, ..o })), "budget");
+    // A budget past the cap is refused before the bump test runs (it would record every run).
+    assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { budget: usize::MAX, ..o })), "budget");
     assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { bump: f64::NAN, ..o })), "bump");
     assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { simplex: [0.1, 0.0, 0.1], ..o })), "simplex");
     assert_eq!(name(tune(&mut lp.clone(), &policy, &PretrainedOptions { bump_samples: Some(1), ..o })), "bump_samples");

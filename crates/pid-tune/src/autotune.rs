@@ -42,6 +42,11 @@ pub enum Start {
     Relay(RelayOptions),
 }
 
+/// The most closed-loop runs [`autotune`] and [`search_loop`] take: each is recorded in the
+/// answer (16 bytes of gains and ISE apiece, and a run on the plant each), so a budget is work
+/// and memory both; a million runs is hours on a real process.
+pub const MAX_BUDGET: usize = 1_000_000;
+
 /// How [`autotune`] runs.
 ///
 /// ```
@@ -137,9 +142,7 @@ pub struct Autotune {
 /// # Ok::<(), pid_tune::TuneError>(())
 /// ```
 pub fn autotune<P: Plant>(lp: &mut ClosedLoop<P>, gain_box: &GainBox, options: &AutotuneOptions) -> Result<Autotune> {
-    if options.budget == 0 {
-        return Err(TuneError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
-    }
+    check_budget(options.budget)?;
     if !(options.simplex.is_finite() && options.simplex > 0.0) {
         return Err(TuneError::InvalidParameter { name: "simplex", value: options.simplex, expected: "> 0" });
     }
@@ -217,9 +220,7 @@ pub fn search_loop<P: Plant>(
     step: [f64; 3],
     budget: usize,
 ) -> Result<Vec<Experiment>> {
-    if budget == 0 {
-        return Err(TuneError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
-    }
+    check_budget(budget)?;
     let (lo, hi) = (gain_box.low(), gain_box.high());
     let mut traj = Trajectory::with_capacity(lp.horizon());
     let mut experiments = Vec::with_capacity(budget.min(1 << 16));
@@ -259,4 +260,16 @@ pub fn best_of(experiments: &[Experiment]) -> Result<Experiment> {
         value: 0.0,
         expected: "at least one closed-loop run",
     })
+}
+
+/// A budget of closed-loop runs: at least 1 ([`TuneError::InvalidParameter`]), at most
+/// [`MAX_BUDGET`] ([`TuneError::TooLarge`]), checked before any experiment runs.
+fn check_budget(budget: usize) -> Result<()> {
+    if budget == 0 {
+        return Err(TuneError::InvalidParameter { name: "budget", value: 0.0, expected: ">= 1 closed-loop run" });
+    }
+    if budget > MAX_BUDGET {
+        return Err(TuneError::TooLarge { what: "budget (closed-loop runs)", value: budget as f64, max: MAX_BUDGET });
+    }
+    Ok(())
 }

@@ -53,7 +53,7 @@ pub mod relay;
 mod robust;
 pub mod tuning;
 
-pub use autotune::{Autotune, AutotuneOptions, Experiment, Start, autotune, best_of, search_loop};
+pub use autotune::{Autotune, AutotuneOptions, Experiment, MAX_BUDGET, Start, autotune, best_of, search_loop};
 pub use error::{Result, TuneError};
 pub use experiments::Experiments;
 pub use optimum::{

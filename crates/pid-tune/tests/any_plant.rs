@@ -321,6 +321,17 @@ fn autotune_gets_within_two_percent_in_ten_runs_and_reports_every_run() {
         autotune(&mut lp, &b, &AutotuneOptions::new(1.0, 0)),
         Err(TuneError::InvalidParameter { name: "budget", .. })
     ));
+    // A budget past the cap is refused at once (every run is recorded: it grew without bound).
+    for budget in [pid_tune::MAX_BUDGET + 1, usize::MAX] {
+        assert!(matches!(
+            autotune(&mut lp, &b, &AutotuneOptions::new(1.0, budget)),
+            Err(TuneError::TooLarge { max: pid_tune::MAX_BUDGET, .. })
+        ));
+        assert!(matches!(
+            search_loop(&mut lp, &b, b.centre(), [0.1; 3], budget),
+            Err(TuneError::TooLarge { max: pid_tune::MAX_BUDGET, .. })
+        ));
+    }
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! `pretrained::tune`: a bump test, the policy's proposal, then a short refinement — on any plant.
 
-use pid_plant::{ClosedLoop, Plant, PlantError, Trajectory};
+use pid_plant::{ClosedLoop, Plant, Trajectory};
 use pid_tune::family::BumpScales;
 use pid_tune::identify::StepResponse;
 use pid_tune::{Experiment, Experiments, NelderMeadOptions, best_of, nelder_mead};
@@ -126,9 +126,17 @@ pub fn tune<P: Plant>(
     policy: &PretrainedPolicy,
     options: &PretrainedOptions,
 ) -> Result<PretrainedTune> {
-    let invalid = |name, value, expected| Emtd3Error::Plant(PlantError::InvalidParameter { name, value, expected });
+    // The options are the tuner's own: a bad one is a configuration error, not the plant's.
+    let invalid = |what, value, expected| Emtd3Error::InvalidConfig { what, value, expected };
     if options.budget == 0 {
         return Err(invalid("budget", 0.0, ">= 1 closed-loop run"));
+    }
+    if options.budget > pid_tune::MAX_BUDGET {
+        return Err(invalid(
+            "budget",
+            options.budget as f64,
+            "at most pid_tune::MAX_BUDGET (1 000 000) closed-loop runs",
+        ));
     }
     if !(options.bump.is_finite() && options.bump != 0.0) {
         return Err(invalid("bump", options.bump, "finite and non-zero"));
