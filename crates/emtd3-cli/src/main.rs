@@ -1018,14 +1018,7 @@ fn print_rules(rules: &[serde_json::Value]) {
             None => {
                 let v = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
                 let value = r["objective"]["value"].as_f64().unwrap_or(v("ise"));
-                let margins = match &r["margins"] {
-                    serde_json::Value::Null => robust::margins_short(None),
-                    mj if mj["stable"] == false => "unstable loop".into(),
-                    mj => {
-                        let f = |k: &str, unit: &str| mj[k].as_f64().map_or("∞".into(), |x| format!("{x:.2}{unit}"));
-                        format!("Ms {}  GM {}  PM {}", f("ms", ""), f("gm", ""), f("pm", "°"))
-                    }
-                };
+                let margins = robust::margins_line(&r["margins"], 2);
                 let miss = if r["meets_spec"] == false { "  ✗ misses the spec" } else { "" };
                 out!("{name:<16} {:>9.4} {:>9.4} {:>9.4} {:>12.6}  {margins}{miss}", v("kp"), v("ti"), v("td"), value);
             }

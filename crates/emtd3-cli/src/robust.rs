@@ -149,14 +149,20 @@ pub(crate) fn margins_json(m: Option<&Margins>) -> serde_json::Value {
 
 /// `Ms 1.52  GM 3.1  PM 61°` (or `unstable`), for a table row.
 pub(crate) fn margins_short(m: Option<&Margins>) -> String {
-    match m {
-        None => "margins n/a".into(),
-        Some(m) if !m.stable => "unstable loop".into(),
-        Some(m) => {
-            let opt = |v: Option<f64>, unit: &str| v.map_or("∞".into(), |v| format!("{v:.2}{unit}"));
-            format!("Ms {:.3}  GM {}  PM {}", m.ms, opt(m.gm, ""), opt(m.pm, "°"))
-        }
+    margins_line(&margins_json(m), 3)
+}
+
+/// [`margins_short`] from the margins' JSON (a table row's), `Ms` to `ms_digits` decimals.
+pub(crate) fn margins_line(m: &serde_json::Value, ms_digits: usize) -> String {
+    if m.is_null() {
+        return "margins n/a".into();
     }
+    if m["stable"] == false {
+        return "unstable loop".into();
+    }
+    let opt = |k: &str, unit: &str| m[k].as_f64().map_or("∞".into(), |v| format!("{v:.2}{unit}"));
+    let ms = m["ms"].as_f64().map_or("n/a".into(), |v| format!("{v:.ms_digits$}"));
+    format!("Ms {ms}  GM {}  PM {}", opt("gm", ""), opt("pm", "°"))
 }
 
 /// Every margin, one per line.

@@ -347,6 +347,13 @@ impl Layout {
         self.lo[i] + k as f64 * self.step[i]
     }
 
+    /// The flat indices of the `Kp` plane `a` whose `τI` and `τD` indices are multiples of
+    /// `stride`, in index order (one worker's share of a pass).
+    pub(crate) fn plane(&self, a: usize, stride: usize) -> impl Iterator<Item = usize> + use<> {
+        let [_, d1, d2] = self.dims;
+        (0..d1).step_by(stride).flat_map(move |b| (0..d2).step_by(stride).map(move |c| (a * d1 + b) * d2 + c))
+    }
+
     /// The point of a flat index.
     pub(crate) fn point(&self, idx: usize) -> [f64; 3] {
         let d = self.dims;
@@ -376,7 +383,6 @@ fn scan<P: Plant + Clone + Send + Sync>(
     bound: f64,
 ) -> (f64, usize) {
     let dims = layout.dims;
-    let at = |i: usize, k: usize| layout.coord(i, k);
     (0..dims[0].div_ceil(stride))
         .into_par_iter()
         .map_init(
@@ -403,14 +409,11 @@ fn scan<P: Plant + Clone + Send + Sync>(
                     }
                     batch.clear();
                 };
-                for b in (0..dims[1]).step_by(stride) {
-                    for c in (0..dims[2]).step_by(stride) {
-                        let idx = (a * dims[1] + b) * dims[2] + c;
-                        let Ok(g) = bounds.gains([at(0, a), at(1, b), at(2, c)]) else { continue };
-                        batch.push((g, idx));
-                        if batch.len() == LANES {
-                            flush(batch, &mut best);
-                        }
+                for idx in layout.plane(a, stride) {
+                    let Ok(g) = bounds.gains(layout.point(idx)) else { continue };
+                    batch.push((g, idx));
+                    if batch.len() == LANES {
+                        flush(batch, &mut best);
                     }
                 }
                 if !batch.is_empty() {

@@ -514,13 +514,10 @@ pub struct ConstrainedOptimum {
 /// without control.
 const PASS_STRIDES: [usize; 3] = [4, 2, 1];
 
-/// What one pass of the constrained grid needs, shared by its workers.
+/// What one pass of the constrained grid needs, shared by its workers: the problem and the grid
+/// laid over its box.
 struct Pass<'a, P> {
-    evaluator: &'a Evaluator<P>,
-    fr: &'a FrequencyResponse,
-    spec: Spec,
-    options: PidOptions,
-    bounds: &'a GainBox,
+    problem: Problem<'a, P>,
     layout: &'a Layout,
 }
 
@@ -532,11 +529,11 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
     /// `bound`. The candidates come sorted by `(value, index)`, so the same at any thread count.
     fn candidates(&self, stride: usize, bound: f64) -> Vec<(f64, usize)> {
         let dims = self.layout.dims;
-        let peaks = self.spec.peak_bounds();
+        let peaks = self.problem.spec.peak_bounds();
         let mut found: Vec<(f64, usize)> = (0..dims[0].div_ceil(stride))
             .into_par_iter()
             .map_init(
-                || (self.evaluator.clone(), Vec::with_capacity(LANES)),
+                || (self.problem.evaluator.clone(), Vec::with_capacity(LANES)),
                 |(ev, batch), a| {
                     let a = a * stride;
                     let mut found = Vec::new();
@@ -549,21 +546,18 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
                             if out[l] > bound || !out[l].is_finite() {
                                 continue;
                             }
-                            match self.fr.exceeds(g, &self.options, peaks, witness) {
+                            match self.problem.fr.exceeds(g, &self.problem.options, peaks, witness) {
                                 Some(k) => witness = k,
                                 None => found.push((out[l], idx)),
                             }
                         }
                         batch.clear();
                     };
-                    for b in (0..dims[1]).step_by(stride) {
-                        for c in (0..dims[2]).step_by(stride) {
-                            let idx = (a * dims[1] + b) * dims[2] + c;
-                            let Ok(g) = self.bounds.gains(self.layout.point(idx)) else { continue };
-                            batch.push((g, idx));
-                            if batch.len() == LANES {
-                                flush(batch, &mut found);
-                            }
+                    for idx in self.layout.plane(a, stride) {
+                        let Ok(g) = self.problem.bounds.gains(self.layout.point(idx)) else { continue };
+                        batch.push((g, idx));
+                        if batch.len() == LANES {
+                            flush(batch, &mut found);
                         }
                     }
                     if !batch.is_empty() {
@@ -582,8 +576,8 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
     /// (stability, every bound), meet the spec, and the margin evaluations that took.
     fn first_feasible(&self, candidates: &[(f64, usize)]) -> (Option<(f64, usize)>, usize) {
         for (checks, &(v, idx)) in candidates.iter().enumerate() {
-            let Ok(g) = self.bounds.gains(self.layout.point(idx)) else { continue };
-            if self.spec.satisfied_by(&self.fr.margins(g, &self.options)) {
+            let Ok(g) = self.problem.bounds.gains(self.layout.point(idx)) else { continue };
+            if self.problem.spec.satisfied_by(&self.problem.fr.margins(g, &self.problem.options)) {
                 return (Some((v, idx)), checks + 1);
             }
         }
@@ -598,12 +592,10 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
             .into_par_iter()
             .map(|a| {
                 let mut least = f64::INFINITY;
-                for b in (0..dims[1]).step_by(stride) {
-                    for c in (0..dims[2]).step_by(stride) {
-                        let idx = (a * stride * dims[1] + b) * dims[2] + c;
-                        if let Ok(g) = self.bounds.gains(self.layout.point(idx)) {
-                            least = least.min(self.spec.violation(&self.fr.margins(g, &self.options)));
-                        }
+                for idx in self.layout.plane(a * stride, stride) {
+                    if let Ok(g) = self.problem.bounds.gains(self.layout.point(idx)) {
+                        least =
+                            least.min(self.problem.spec.violation(&self.problem.fr.margins(g, &self.problem.options)));
                     }
                 }
                 least
@@ -684,7 +676,8 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
     let (lo, hi) = (bounds.low(), bounds.high());
     let (options, spec) = (lp.options(), search.spec);
     let evaluator = search.objective.evaluator(lp)?;
-    let pass = Pass { evaluator: &evaluator, fr: &fr, spec, options, bounds, layout: &layout };
+    let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
+    let pass = Pass { problem, layout: &layout };
     // 1. The first passes, on every fourth and every second point along each axis, then 2. the
     // grid, each pruned by the best feasible value of the pass before.
     let (mut bound, mut margin_evaluations, mut evaluations) = (f64::INFINITY, 0usize, 0usize);
@@ -730,10 +723,9 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         // 3. The polish (see `polish`), from the grid's best and from the best seed when that
         // beat it: a seed on a bound (SIMC tuned to the spec's Ms) can pin a simplex that the
         // grid's point would not; the better answer is kept (the grid's on a tie).
-        let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
         let starts = [grid.filter(|_| seed.is_some()), Some((start_value, start_gains))];
         for (v0, g0) in starts.into_iter().flatten() {
-            let (v, g, runs, checks) = polish(&problem, g0, v0, step, nm_options)?;
+            let (v, g, runs, checks) = polish(&pass.problem, g0, v0, step, nm_options)?;
             evaluations += runs;
             margin_evaluations += checks;
             if v < value {
@@ -781,7 +773,8 @@ const POLISH_CHECKS: usize = 8;
 /// it, and a fresh one from its best point (half the size) moves on.
 const POLISH_RESTARTS: usize = 4;
 
-/// The objective, its spec and its loop's frequency response: what the polish runs on.
+/// The objective, its spec and its loop's frequency response, in a box: what the grid's passes
+/// and the polish run on.
 struct Problem<'a, P> {
     evaluator: &'a Evaluator<P>,
     fr: &'a FrequencyResponse,
