@@ -886,7 +886,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "margins": robust::margins_json(Some(&m)),
                                  "dt": lp.dt()}),
                 || {
-                    out!("{}", loop_line(&lp));
+                    // The linear loop has no run length: its sampling alone.
+                    out!("loop      Δt {} s", num(lp.dt()));
                     out!("gains           {g:.4}");
                     robust::print_margins(&m);
                 },
