@@ -123,35 +123,6 @@ pub enum PlantError {
         /// The output value found there.
         value: f64,
     },
-    /// Every point of a searched grid diverged (or none was a valid controller).
-    #[error("no gains on the {points}-point grid give a closed loop that stays bounded")]
-    NoStableGains {
-        /// Grid points tried.
-        points: usize,
-    },
-    /// A model reduction (half rule) that this crate does not support for the given plant.
-    #[error("cannot reduce the model: {reason}")]
-    NotReducible {
-        /// Why not.
-        reason: &'static str,
-    },
-    /// The plant's phase never reaches −180°, so it has no ultimate gain and period (and a relay
-    /// cannot make it oscillate), or a rule from the ultimate point does not apply.
-    #[error("no phase crossover: {reason}")]
-    NoPhaseCrossover {
-        /// Why not.
-        reason: &'static str,
-    },
-    /// A relay test ended without a steady oscillation to measure.
-    #[error("the relay test found no limit cycle after {samples} samples and {switches} switches: {reason}")]
-    NoLimitCycle {
-        /// Samples run.
-        samples: usize,
-        /// Relay switches seen.
-        switches: usize,
-        /// What went wrong and what to change.
-        reason: &'static str,
-    },
     /// A size that would exhaust memory or time (checked before anything is allocated).
     #[error("{what} = {value} is too large: at most {max}")]
     TooLarge {

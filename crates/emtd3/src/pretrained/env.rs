@@ -125,7 +125,7 @@ pub fn normalised_optimum<P: Plant>(
     lp.ise_batch(&gains, f64::INFINITY, &mut ise)?;
     let (best, &best_ise) = ise.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).expect("a non-empty grid");
     if !best_ise.is_finite() {
-        return Err(pid_plant::PlantError::NoStableGains { points: gains.len() }.into());
+        return Err(pid_tune::TuneError::NoStableGains { points: gains.len() }.into());
     }
     let mut result = NormalisedOptimum { action: points[best], gains: gains[best], ise: best_ise, runs: gains.len() };
     if effort.polish > 0 {
