@@ -912,15 +912,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut rules = Vec::new();
             let mut named = Vec::new();
             for rule in Rule::ALL {
-                // A sampled loop has at least half an interval of delay (Skogestad's rule for
-                // digital control): a delay-free plant gets it, so that every rule applies.
-                let g = match &p.fits {
-                    Some(fits) => model_for_rule(fits, rule, p.dt).and_then(|m| rule.gains(&m)),
-                    None if p.tf.dead_time() < p.dt / 2.0 => {
-                        p.tf.clone().with_dead_time(p.dt / 2.0).map_err(TuneError::from).and_then(|m| rule.gains(&m))
-                    }
-                    None => rule.gains(&p.tf),
-                };
+                let g = rule_model(&p, rule).and_then(|m| rule.gains(&m));
                 match g {
                     Ok(g) => {
                         rules.push(rows.row(rule.name(), g, &mut lp, &mut traj));
@@ -931,14 +923,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             // SIMC with τc for the spec's Ms, beside its default τc = θ.
             if let Some(ms) = rows.spec.ms() {
-                let model = match &p.fits {
-                    Some(fits) => model_for_rule(fits, Rule::Simc { tau_c: None }, p.dt),
-                    None if p.tf.dead_time() < p.dt / 2.0 => {
-                        p.tf.clone().with_dead_time(p.dt / 2.0).map_err(TuneError::from)
-                    }
-                    None => Ok(p.tf.clone()),
-                };
-                match model.and_then(|m| pid_tune::simc_for_ms(&lp, &m, ms)) {
+                match rule_model(&p, Rule::Simc { tau_c: None }).and_then(|m| pid_tune::simc_for_ms(&lp, &m, ms)) {
                     Ok(s) => {
                         let mut row = rows.row("simc_ms", s.gains, &mut lp, &mut traj);
                         row["tau_c"] = json!(s.tau_c);
@@ -1004,6 +989,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Tune { lp: a, method, budget, seed, start, relay_args } => {
             tune(&a, method, budget, seed, start, &relay_args)
         }
+    }
+}
+
+/// The model `rule` reads: with a bump test, the fit `model_for_rule` picks for it; else the
+/// plant, with at least half an interval of delay (Skogestad's rule for digital control: a
+/// sampled loop has it, and a delay-free plant gets it so that every rule applies).
+fn rule_model(p: &Plant, rule: Rule) -> Result<TransferFunction, TuneError> {
+    match &p.fits {
+        Some(fits) => model_for_rule(fits, rule, p.dt),
+        None if p.tf.dead_time() < p.dt / 2.0 => Ok(p.tf.clone().with_dead_time(p.dt / 2.0)?),
+        None => Ok(p.tf.clone()),
     }
 }
 

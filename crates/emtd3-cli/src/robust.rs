@@ -240,12 +240,12 @@ fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, 
 /// The classical rules' gains on the plant (its model), and SIMC tuned to the spec's `Ms`: the
 /// constrained search's seeds, so that its answer is never worse than a rule that meets the spec.
 fn rule_seeds(p: &crate::Plant, lp: &ClosedLoop, spec: Spec) -> Vec<Gains> {
-    // A sampled loop has at least half an interval of delay.
-    let model = if p.tf.dead_time() >= p.dt / 2.0 { Ok(p.tf.clone()) } else { p.tf.clone().with_dead_time(p.dt / 2.0) };
-    let Ok(model) = model else { return Vec::new() };
-    let mut seeds: Vec<Gains> = pid_tune::tuning::Rule::ALL.iter().filter_map(|r| r.gains(&model).ok()).collect();
+    use pid_tune::tuning::Rule;
+    // The very gains `emtd3 rules` prints.
+    let mut seeds: Vec<Gains> =
+        Rule::ALL.iter().filter_map(|&r| crate::rule_model(p, r).and_then(|m| r.gains(&m)).ok()).collect();
     if let Some(ms) = spec.ms()
-        && let Ok(s) = pid_tune::simc_for_ms(lp, &model, ms)
+        && let Ok(s) = crate::rule_model(p, Rule::Simc { tau_c: None }).and_then(|m| pid_tune::simc_for_ms(lp, &m, ms))
     {
         seeds.push(s.gains);
     }
