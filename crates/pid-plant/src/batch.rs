@@ -168,7 +168,7 @@ fn arch() -> &'static pulp::Arch {
 /// Which vector unit runs the lanes: the machine's (pulp's choice), or one forced, so the tests
 /// run every unit the machine has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Unit {
+pub(crate) enum Unit {
     Machine,
     #[cfg(test)]
     Scalar,
@@ -180,7 +180,7 @@ enum Unit {
 
 impl Unit {
     /// `op` on this unit; `None` if the machine lacks it.
-    fn run<Op: pulp::WithSimd>(self, op: Op) -> Option<Op::Output> {
+    pub(crate) fn run<Op: pulp::WithSimd>(self, op: Op) -> Option<Op::Output> {
         match self {
             Unit::Machine => Some(arch().dispatch(op)),
             #[cfg(test)]

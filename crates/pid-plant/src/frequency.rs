@@ -26,6 +26,7 @@ use faer::Mat;
 use num_complex::Complex64;
 use serde::Serialize;
 
+use crate::batch::Unit;
 use crate::closed_loop::ClosedLoop;
 use crate::discrete::DiscretePlant;
 use crate::error::{PlantError, Result};
@@ -203,6 +204,8 @@ pub struct FrequencyResponse {
     integ: Vec<Complex64>,
     /// `P(e^{jωΔt})`.
     response: Vec<Complex64>,
+    /// The same, split for [`FrequencyResponse::exceeds`]'s lanes.
+    split: Split,
     /// Plant poles strictly outside the unit circle.
     unstable_poles: usize,
     /// Plant poles at `z = 1` (integrators).
@@ -264,11 +267,13 @@ impl FrequencyResponse {
             zinv,
             integ,
             response: Vec::new(),
+            split: Split::default(),
             unstable_poles,
             integrators,
             on_circle,
         };
         fr.response = fr.omega.iter().map(|&w| fr.plant_at(w)).collect();
+        fr.split = Split::of(&fr.zinv, &fr.integ, &fr.response);
         Ok(fr)
     }
 
@@ -296,39 +301,17 @@ impl FrequencyResponse {
         if n == 0 {
             return delay * p.feedthrough();
         }
-        // (zI − A) x = B, Gaussian elimination with partial pivoting.
-        let mut m: Vec<Complex64> =
-            (0..n * n).map(|k| if k / n == k % n { z } else { Complex64::new(0.0, 0.0) } - p.a()[k]).collect();
-        let mut x: Vec<Complex64> = p.b().iter().map(|&b| Complex64::new(b, 0.0)).collect();
-        for col in 0..n {
-            let piv = (col..n).max_by(|&i, &j| m[i * n + col].norm().total_cmp(&m[j * n + col].norm())).unwrap_or(col);
-            if piv != col {
-                for k in 0..n {
-                    m.swap(col * n + k, piv * n + k);
-                }
-                x.swap(col, piv);
-            }
-            let d = m[col * n + col];
-            for row in col + 1..n {
-                let f = m[row * n + col] / d;
-                if f != Complex64::new(0.0, 0.0) {
-                    for k in col..n {
-                        let v = m[col * n + k];
-                        m[row * n + k] -= f * v;
-                    }
-                    let v = x[col];
-                    x[row] -= f * v;
-                }
-            }
-        }
-        for col in (0..n).rev() {
-            let mut s = x[col];
-            for k in col + 1..n {
-                s -= m[col * n + k] * x[k];
-            }
-            x[col] = s / m[col * n + col];
-        }
-        let cx: Complex64 = (0..n).map(|i| p.c()[i] * x[i]).sum();
+        // (zI − A) x = B, on the stack for the orders of most plants.
+        let zero = Complex64::new(0.0, 0.0);
+        let cx: Complex64 = if n <= STACK_ORDER {
+            let (mut m, mut x) = ([zero; STACK_ORDER * STACK_ORDER], [zero; STACK_ORDER]);
+            solve_shifted(p.a(), p.b(), z, &mut m[..n * n], &mut x[..n]);
+            (0..n).map(|i| p.c()[i] * x[i]).sum()
+        } else {
+            let (mut m, mut x) = (vec![zero; n * n], vec![zero; n]);
+            solve_shifted(p.a(), p.b(), z, &mut m, &mut x);
+            (0..n).map(|i| p.c()[i] * x[i]).sum()
+        };
         delay * (cx + p.feedthrough())
     }
 
@@ -351,14 +334,14 @@ impl FrequencyResponse {
 
     /// The margins of the loop with these gains, refined beyond the grid.
     pub fn margins(&self, gains: Gains, options: &PidOptions) -> Margins {
-        self.margins_with(Controller::new(gains, options, self.dt()), true)
+        self.margins_with(Controller::new(gains, options, self.dt()), Refine::ALL)
     }
 
     /// The margins on the grid alone (peaks at grid points, crossovers interpolated between
     /// them): the fast form a search screens candidates with, within the grid's resolution
     /// (`0.6 %` in frequency with the default grid) of [`FrequencyResponse::margins`].
     pub fn grid_margins(&self, gains: Gains, options: &PidOptions) -> Margins {
-        self.margins_with(Controller::new(gains, options, self.dt()), false)
+        self.margins_with(Controller::new(gains, options, self.dt()), Refine::NONE)
     }
 
     /// A grid frequency at which the loop breaks one of `bounds` — `|S| > ms`, `|T| > mt` or
@@ -384,23 +367,50 @@ impl FrequencyResponse {
     /// # Ok::<(), pid_plant::PlantError>(())
     /// ```
     pub fn exceeds(&self, gains: Gains, options: &PidOptions, bounds: PeakBounds, start: usize) -> Option<usize> {
-        let c = Controller::new(gains, options, self.dt());
-        let n = self.omega.len();
-        let start = if start < n { start } else { 0 };
-        // |S| > ms ⟺ |1 + L|² ms² < 1; |T| > mt ⟺ |L|² > mt² |1 + L|²; |C S| > mks likewise.
-        let (ms2, mt2, mks2) = (bounds.ms * bounds.ms, bounds.mt * bounds.mt, bounds.mks * bounds.mks);
-        let (check_t, check_cs) = (bounds.mt.is_finite(), bounds.mks.is_finite());
-        let breaks = |k: usize| {
-            let ck = c.at_grid(self.zinv[k], self.integ[k]);
-            let l = ck * self.response[k];
-            let f2 = (Complex64::new(1.0, 0.0) + l).norm_sqr();
-            // A NaN (a pole of C or P on the grid) proves nothing.
-            f2 * ms2 < 1.0 || (check_t && l.norm_sqr() > mt2 * f2) || (check_cs && ck.norm_sqr() > mks2 * f2)
-        };
-        (start..n).chain(0..start).find(|&k| breaks(k))
+        self.exceeds_on(Unit::Machine, gains, options, bounds, start)
     }
 
-    fn margins_with(&self, c: Controller, refine: bool) -> Margins {
+    /// [`FrequencyResponse::exceeds`] on a given vector unit (the tests run each).
+    fn exceeds_on(&self, unit: Unit, gains: Gains, options: &PidOptions, b: PeakBounds, start: usize) -> Option<usize> {
+        let n = self.omega.len();
+        let start = if start < n { start } else { 0 };
+        let mut scan = Exceeds {
+            split: &self.split,
+            c: Controller::new(gains, options, self.dt()),
+            squared: [b.ms * b.ms, b.mt * b.mt, b.mks * b.mks],
+            check: [b.mt.is_finite(), b.mks.is_finite()],
+            range: (start, n),
+        };
+        // From `start` to the grid's end, then round from its beginning.
+        unit.run(scan).flatten().or_else(|| {
+            scan.range = (0, start);
+            unit.run(scan).flatten()
+        })
+    }
+
+    /// [`FrequencyResponse::margins`] with only the peaks that `bounds` bounds refined beyond the
+    /// grid; the other peaks and the crossovers are the grid's, as in
+    /// [`FrequencyResponse::grid_margins`]. `stable` and the bounded peaks equal those of
+    /// `margins` bit for bit: what a search that checks a peak spec needs, at a fraction of the
+    /// cost.
+    ///
+    /// ```
+    /// use pid_plant::{paper, Gains, PeakBounds};
+    /// let lp = paper::closed_loop()?;
+    /// let fr = lp.frequency_response(2000)?;
+    /// let g = Gains::new(2.0, 12.0, 4.0)?;
+    /// let (full, ms_only) = (fr.margins(g, &lp.options()), fr.margins_refining(g, &lp.options(), PeakBounds { ms: 1.6, ..PeakBounds::NONE }));
+    /// assert_eq!((ms_only.stable, ms_only.ms), (full.stable, full.ms));
+    /// assert!(ms_only.mt <= full.mt); // the grid's peak, a lower bound of the refined one
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn margins_refining(&self, gains: Gains, options: &PidOptions, bounds: PeakBounds) -> Margins {
+        let what = Refine { peaks: [bounds.ms, bounds.mt, bounds.mks].map(|b| b.is_finite()), crossings: false };
+        self.margins_with(Controller::new(gains, options, self.dt()), what)
+    }
+
+    fn margins_with(&self, c: Controller, what: Refine) -> Margins {
+        let refine = what.crossings;
         let one = Complex64::new(1.0, 0.0);
         let n = self.omega.len();
         // Poles of L at z = 1: the plant's integrators and the controller's integral.
@@ -413,6 +423,8 @@ impl FrequencyResponse {
         // each (a grid can rank two resonances the wrong way round).
         let (mut ms, mut mt, mut mks) = (Peak::new(), Peak::new(), Peak::new());
         let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
+        // |L| and arg(1 + L) at the grid point before.
+        let (mut prev_norm, mut prev_arg) = (0.0, 0.0);
         let mut winding = 0.0;
         let mut start_angle = 0.0;
         let mut gm: Option<(f64, f64)> = None; // (|L|, ω)
@@ -425,7 +437,8 @@ impl FrequencyResponse {
             let ck = c.at_grid(self.zinv[k], self.integ[k]);
             let l = ck * self.response[k];
             let f = one + l;
-            let (s, t, cs) = (f.inv().norm(), (l / f).norm(), (ck / f).norm());
+            let (f_norm, l_norm, arg) = (norm(f), norm(l), f.arg());
+            let (s, t, cs) = (1.0 / f_norm, l_norm / f_norm, norm(ck) / f_norm);
             for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
                 peak.push(k, v);
             }
@@ -433,14 +446,13 @@ impl FrequencyResponse {
                 // The phase of 1 + L as ω → 0⁺ is that of K/(jω)^m for the m poles of L at z = 1
                 // (K real): of the two candidates, the one within π/2 of the first grid point.
                 let base = -(m as f64) * PI / 2.0;
-                let arg = f.arg();
                 let near = |cand: f64| principal(arg - cand).abs();
                 let cand = if near(base) <= near(base + PI) { base } else { base + PI };
                 start_angle = cand;
                 winding = cand + principal(arg - cand);
                 s_started_below = s < s_target;
             } else {
-                winding += principal(f.arg() - (one + prev_l).arg());
+                winding += principal(arg - prev_arg);
                 let (w0, w1) = (self.omega[k - 1], self.omega[k]);
                 // Phase crossover: Im L changes sign with Re L < 0.
                 if (prev_l.im < 0.0) != (l.im < 0.0) || l.im == 0.0 {
@@ -455,7 +467,7 @@ impl FrequencyResponse {
                     }
                 }
                 // Gain crossover: |L| − 1 changes sign.
-                let (g0, g1) = (prev_l.norm() - 1.0, l.norm() - 1.0);
+                let (g0, g1) = (prev_norm - 1.0, l_norm - 1.0);
                 if (g0 < 0.0) != (g1 < 0.0) {
                     let cross = if refine {
                         bisect(w0, w1, |w| exact(w).1.norm() - 1.0, g0)
@@ -479,8 +491,7 @@ impl FrequencyResponse {
                     });
                 }
             }
-            prev_l = l;
-            prev_s = s;
+            (prev_l, prev_s, prev_norm, prev_arg) = (l, s, l_norm, arg);
         }
         // z = −1 (ω = π/Δt) is itself a phase crossover when L is real and negative there.
         let last = prev_l;
@@ -502,7 +513,7 @@ impl FrequencyResponse {
             let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
             ms.max.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
         };
-        let peak = |mut p: Peak, f: &dyn Fn(f64) -> f64| {
+        let peak = |mut p: Peak, refine: bool, f: &dyn Fn(f64) -> f64| {
             p.finish(n - 1);
             let v = p.max;
             if !refine || !v.is_finite() {
@@ -546,17 +557,30 @@ impl FrequencyResponse {
         };
         Margins {
             stable,
-            ms: peak(ms, &s_at),
-            mt: peak(mt, &t_at),
+            ms: peak(ms, what.peaks[0], &s_at),
+            mt: peak(mt, what.peaks[1], &t_at),
             gm: gm.map(|(mag, _)| 1.0 / mag),
             w180: gm.map(|(_, w)| w),
             pm: pm.map(|(p, _, _)| p),
             wc: pm.map(|(_, w, _)| w),
             delay_margin,
-            mks: peak(mks, &cs_at),
+            mks: peak(mks, what.peaks[2], &cs_at),
             bandwidth,
         }
     }
+}
+
+/// What [`FrequencyResponse::margins_with`] refines beyond the grid: the peaks `Ms`, `Mt`, `Mks`,
+/// and the crossings (gain and phase crossovers, the bandwidth).
+#[derive(Debug, Clone, Copy)]
+struct Refine {
+    peaks: [bool; 3],
+    crossings: bool,
+}
+
+impl Refine {
+    const ALL: Self = Self { peaks: [true; 3], crossings: true };
+    const NONE: Self = Self { peaks: [false; 3], crossings: false };
 }
 
 /// The local maxima of a curve sampled on the grid that are refined beyond it: its largest few.
@@ -603,6 +627,174 @@ impl Peak {
             self.local[smallest] = (v, k);
         }
     }
+}
+
+/// The grid's `z⁻¹`, `1/(1 − z⁻¹)` and `P`, each split into real and imaginary parts: the layout
+/// [`FrequencyResponse::exceeds`] loads its lanes from.
+#[derive(Debug, Clone, Default)]
+struct Split {
+    zr: Vec<f64>,
+    zi: Vec<f64>,
+    ir: Vec<f64>,
+    ii: Vec<f64>,
+    pr: Vec<f64>,
+    pi: Vec<f64>,
+}
+
+impl Split {
+    fn of(zinv: &[Complex64], integ: &[Complex64], response: &[Complex64]) -> Self {
+        let re = |v: &[Complex64]| v.iter().map(|z| z.re).collect();
+        let im = |v: &[Complex64]| v.iter().map(|z| z.im).collect();
+        Self { zr: re(zinv), zi: im(zinv), ir: re(integ), ii: im(integ), pr: re(response), pi: im(response) }
+    }
+}
+
+/// One scan of [`FrequencyResponse::exceeds`] over the grid indices `range`, as many frequencies
+/// at once as the vector unit has lanes: the first index in the range where a bound breaks.
+/// Each lane performs the operations of [`Controller::at_grid`] and of the complex products in
+/// their order, with no fused multiply–add, so every unit finds the same index.
+#[derive(Clone, Copy)]
+struct Exceeds<'a> {
+    split: &'a Split,
+    c: Controller,
+    /// `ms²`, `mt²`, `mks²`.
+    squared: [f64; 3],
+    /// Whether `Mt` and `Mks` are bounded.
+    check: [bool; 2],
+    range: (usize, usize),
+}
+
+impl Exceeds<'_> {
+    /// The first lane of one register of grid frequencies that breaks a bound (the unit's lane
+    /// count if none does).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn first_break<S: pulp::Simd>(
+        &self,
+        s: S,
+        zr: S::f64s,
+        zi: S::f64s,
+        ir: S::f64s,
+        ii: S::f64s,
+        pr: S::f64s,
+        pi: S::f64s,
+    ) -> usize {
+        let Controller { kp, ki, kd, a } = self.c;
+        let [ms2, mt2, mks2] = self.squared.map(|v| s.splat_f64s(v));
+        let (one, kp, ki, kd, a) =
+            (s.splat_f64s(1.0), s.splat_f64s(kp), s.splat_f64s(ki), s.splat_f64s(kd), s.splat_f64s(a));
+        // C = Kp + Ki/(1 − z⁻¹) + Kd (1 − z⁻¹)/(1 − a z⁻¹).
+        let (mut cr, mut ci) = (s.add_f64s(kp, s.mul_f64s(ir, ki)), s.mul_f64s(ii, ki));
+        if self.c.kd != 0.0 {
+            let (dr, di) = (s.sub_f64s(one, zr), s.neg_f64s(zi));
+            let (nr, ni) = (s.mul_f64s(dr, kd), s.mul_f64s(di, kd));
+            if self.c.a != 0.0 {
+                let (er, ei) = (s.sub_f64s(one, s.mul_f64s(zr, a)), s.neg_f64s(s.mul_f64s(zi, a)));
+                let e2 = s.add_f64s(s.mul_f64s(er, er), s.mul_f64s(ei, ei));
+                let qr = s.div_f64s(s.add_f64s(s.mul_f64s(nr, er), s.mul_f64s(ni, ei)), e2);
+                let qi = s.div_f64s(s.sub_f64s(s.mul_f64s(ni, er), s.mul_f64s(nr, ei)), e2);
+                (cr, ci) = (s.add_f64s(cr, qr), s.add_f64s(ci, qi));
+            } else {
+                (cr, ci) = (s.add_f64s(cr, nr), s.add_f64s(ci, ni));
+            }
+        }
+        // L = C P, |1 + L|², and the bounds as in `exceeds` (a NaN breaks none).
+        let lr = s.sub_f64s(s.mul_f64s(cr, pr), s.mul_f64s(ci, pi));
+        let li = s.add_f64s(s.mul_f64s(cr, pi), s.mul_f64s(ci, pr));
+        let fr = s.add_f64s(one, lr);
+        let f2 = s.add_f64s(s.mul_f64s(fr, fr), s.mul_f64s(li, li));
+        let mut broken = s.less_than_f64s(s.mul_f64s(f2, ms2), one);
+        if self.check[0] {
+            let l2 = s.add_f64s(s.mul_f64s(lr, lr), s.mul_f64s(li, li));
+            broken = s.or_m64s(broken, s.greater_than_f64s(l2, s.mul_f64s(mt2, f2)));
+        }
+        if self.check[1] {
+            let c2 = s.add_f64s(s.mul_f64s(cr, cr), s.mul_f64s(ci, ci));
+            broken = s.or_m64s(broken, s.greater_than_f64s(c2, s.mul_f64s(mks2, f2)));
+        }
+        // The first lane set, read from memory: lane 0 first whatever the unit (pulp's
+        // `first_true_m64s` counts from the other end of AVX-512's bit masks).
+        let flags = s.select_f64s(broken, one, s.splat_f64s(0.0));
+        let lanes: &[f64] = pulp::bytemuck::cast_slice(core::slice::from_ref(&flags));
+        lanes.iter().position(|&f| f != 0.0).unwrap_or(lanes.len())
+    }
+}
+
+impl pulp::WithSimd for Exceeds<'_> {
+    type Output = Option<usize>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, s: S) -> Option<usize> {
+        let (lo, hi) = self.range;
+        let g = self.split;
+        let lanes = core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>();
+        let [zr, zi, ir, ii, pr, pi] = [&g.zr, &g.zi, &g.ir, &g.ii, &g.pr, &g.pi].map(|v| S::as_simd_f64s(&v[lo..hi]));
+        for k in 0..zr.0.len() {
+            let lane = self.first_break(s, zr.0[k], zi.0[k], ir.0[k], ii.0[k], pr.0[k], pi.0[k]);
+            if lane < lanes {
+                return Some(lo + k * lanes + lane);
+            }
+        }
+        let tail = zr.1.len();
+        if tail > 0 {
+            let [zr, zi, ir, ii, pr, pi] = [zr, zi, ir, ii, pr, pi].map(|v| s.partial_load_f64s(v.1));
+            let lane = self.first_break(s, zr, zi, ir, ii, pr, pi);
+            if lane < tail {
+                return Some(hi - tail + lane);
+            }
+        }
+        None
+    }
+}
+
+/// The plant orders whose [`FrequencyResponse::plant_at`] solve runs on the stack.
+const STACK_ORDER: usize = 8;
+
+/// `x = (zI − A)⁻¹ b` for the `n × n` row-major `a` (`n = x.len()`), by Gaussian elimination with
+/// partial pivoting in `m` (`n²` long, overwritten).
+fn solve_shifted(a: &[f64], b: &[f64], z: Complex64, m: &mut [Complex64], x: &mut [Complex64]) {
+    let n = x.len();
+    for (k, v) in m.iter_mut().enumerate() {
+        *v = if k / n == k % n { z } else { Complex64::new(0.0, 0.0) } - a[k];
+    }
+    for (xi, &bi) in x.iter_mut().zip(b) {
+        *xi = Complex64::new(bi, 0.0);
+    }
+    for col in 0..n {
+        let piv = (col..n).max_by(|&i, &j| m[i * n + col].norm().total_cmp(&m[j * n + col].norm())).unwrap_or(col);
+        if piv != col {
+            for k in 0..n {
+                m.swap(col * n + k, piv * n + k);
+            }
+            x.swap(col, piv);
+        }
+        let d = m[col * n + col];
+        for row in col + 1..n {
+            let f = m[row * n + col] / d;
+            if f != Complex64::new(0.0, 0.0) {
+                for k in col..n {
+                    let v = m[col * n + k];
+                    m[row * n + k] -= f * v;
+                }
+                let v = x[col];
+                x[row] -= f * v;
+            }
+        }
+    }
+    for col in (0..n).rev() {
+        let mut s = x[col];
+        for k in col + 1..n {
+            s -= m[col * n + k] * x[k];
+        }
+        x[col] = s / m[col * n + col];
+    }
+}
+
+/// `|z|`: `√(re² + im²)`, or `hypot` where the squares overflow or underflow.
+#[inline(always)]
+fn norm(z: Complex64) -> f64 {
+    let n2 = z.norm_sqr();
+    if n2.is_normal() { n2.sqrt() } else { z.norm() }
 }
 
 /// `x` wrapped to `(−π, π]`.
@@ -658,7 +850,8 @@ fn golden_max(mut a: f64, mut b: f64, f: &dyn Fn(f64) -> f64) -> f64 {
             fd = f(d);
         }
         best = best.max(fc).max(fd);
-        if b - a <= 1e-15 * b {
+        // Beyond a relative width of √ε a maximum's values differ by rounding alone.
+        if b - a <= 1e-8 * b {
             break;
         }
     }
@@ -754,5 +947,84 @@ impl<P: Plant> ClosedLoop<P> {
     pub fn frequency_response(&self, points: usize) -> Result<FrequencyResponse> {
         let plant = self.plant().linear().ok_or(PlantError::NotLinear)?;
         FrequencyResponse::of(plant, points)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::discrete::{DelayRounding, Discretisation};
+    use crate::pid::DerivativeFilter;
+    use crate::tf::TransferFunction;
+
+    /// `exceeds` one frequency at a time, in complex arithmetic: what every vector unit's lanes
+    /// must reproduce.
+    fn exceeds_one_by_one(
+        fr: &FrequencyResponse,
+        g: Gains,
+        o: &PidOptions,
+        b: PeakBounds,
+        start: usize,
+    ) -> Option<usize> {
+        let c = Controller::new(g, o, fr.dt());
+        let n = fr.omega.len();
+        let start = if start < n { start } else { 0 };
+        let breaks = |k: usize| {
+            let ck = c.at_grid(fr.zinv[k], fr.integ[k]);
+            let l = ck * fr.response[k];
+            let f2 = (Complex64::new(1.0, 0.0) + l).norm_sqr();
+            f2 * b.ms * b.ms < 1.0
+                || (b.mt.is_finite() && l.norm_sqr() > b.mt * b.mt * f2)
+                || (b.mks.is_finite() && ck.norm_sqr() > b.mks * b.mks * f2)
+        };
+        (start..n).chain(0..start).find(|&k| breaks(k))
+    }
+
+    #[test]
+    fn every_vector_unit_finds_the_frequency_the_complex_arithmetic_finds() {
+        #[cfg(target_arch = "x86_64")]
+        let units = [Unit::Machine, Unit::Scalar, Unit::V3, Unit::V4];
+        #[cfg(not(target_arch = "x86_64"))]
+        let units = [Unit::Machine, Unit::Scalar];
+        let tf = TransferFunction::new(&[2.0], &[6.0, 5.0, 1.0]).unwrap().with_dead_time(0.7).unwrap();
+        let plant = DiscretePlant::new(&tf, 0.1, Discretisation::Zoh, DelayRounding::Nearest).unwrap();
+        // 509 frequencies: no vector width divides the grid, so every scan has a tail.
+        let fr = FrequencyResponse::of(&plant, 509).unwrap();
+        let (mut found, mut none) = (0, 0);
+        for (i, filter) in
+            [None, Some(DerivativeFilter::Time(0.05)), Some(DerivativeFilter::Ratio(8.0))].into_iter().enumerate()
+        {
+            let o = PidOptions { derivative_filter: filter, ..PidOptions::default() };
+            for kp in [0.0, 0.4, 1.0, 2.5] {
+                for (ti, td) in [(3.0, 0.0), (5.0, 1.0), (1.0, 3.0)] {
+                    let g = Gains::new(kp, ti, td).unwrap();
+                    for (ms, mt, mks) in
+                        [(1.2, f64::INFINITY, f64::INFINITY), (1.6, 1.3, f64::INFINITY), (2.0, f64::INFINITY, 4.0)]
+                    {
+                        for start in [0, 1, 250, 501, 503, 508, 509 + i] {
+                            let b = PeakBounds { ms, mt, mks };
+                            let want = exceeds_one_by_one(&fr, g, &o, b, start);
+                            for unit in units {
+                                let Some(got) = unit.run(Exceeds {
+                                    split: &fr.split,
+                                    c: Controller::new(g, &o, fr.dt()),
+                                    squared: [ms * ms, mt * mt, mks * mks],
+                                    check: [mt.is_finite(), mks.is_finite()],
+                                    range: (0, 509),
+                                }) else {
+                                    continue; // the machine lacks the unit
+                                };
+                                // One scan from the grid's start: the first breaking frequency.
+                                assert_eq!(got, exceeds_one_by_one(&fr, g, &o, b, 0), "{unit:?} {g:?}");
+                                assert_eq!(fr.exceeds_on(unit, g, &o, b, start), want, "{unit:?} {g:?} from {start}");
+                            }
+                            if want.is_some() { found += 1 } else { none += 1 }
+                        }
+                    }
+                }
+            }
+        }
+        // The cases cover both answers.
+        assert!(found > 100 && none > 100, "{found} {none}");
     }
 }

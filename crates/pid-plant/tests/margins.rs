@@ -260,6 +260,38 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// `margins_refining` refines exactly the peaks it is given bounds for: those and `stable`
+    /// equal `margins`' bit for bit, the others are the grid's (never above the refined ones).
+    #[test]
+    fn margins_refining_equals_margins_on_the_bounded_peaks(
+        k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.05f64..1.0, theta in 0.05f64..5.0,
+        kp in 0.0f64..10.0, ti in 0.3f64..40.0, td in 0.0f64..3.0, ratio in 2.0f64..20.0,
+        which in 0usize..8,
+    ) {
+        let dt = (t1 / 20.0).min(0.5);
+        let fr = FrequencyResponse::of(&sopdt(k, t1, r * t1, theta, dt), 600).unwrap();
+        let options = PidOptions { derivative_filter: Some(DerivativeFilter::Ratio(ratio)), ..PidOptions::default() };
+        let gains = Gains::new(kp, ti, td).unwrap();
+        let inf = f64::INFINITY;
+        let pick = |bit: usize| if which & (1 << bit) != 0 { 1.5 } else { inf };
+        let bounds = PeakBounds { ms: pick(0), mt: pick(1), mks: pick(2) };
+        let (full, some, grid) =
+            (fr.margins(gains, &options), fr.margins_refining(gains, &options, bounds), fr.grid_margins(gains, &options));
+        prop_assert_eq!(some.stable, full.stable);
+        for (bound, a, b, g) in [(bounds.ms, some.ms, full.ms, grid.ms), (bounds.mt, some.mt, full.mt, grid.mt), (bounds.mks, some.mks, full.mks, grid.mks)] {
+            if bound.is_finite() {
+                prop_assert_eq!(a.to_bits(), b.to_bits());
+            } else {
+                prop_assert_eq!(a.to_bits(), g.to_bits());
+                prop_assert!(a <= b || b.is_nan(), "{} above the refined {}", a, b);
+            }
+        }
+    }
+}
+
 #[test]
 fn no_control_is_stable_only_on_a_stable_plant() {
     // Kp = 0 (so Ki = Kd = 0): the loop is the plant itself. The count of 1 + L's winding sees

@@ -411,9 +411,17 @@ impl Spec {
         PeakBounds { ms: self.ms.unwrap_or(inf), mt: self.mt.unwrap_or(inf), mks: self.mks.unwrap_or(inf) }
     }
 
-    /// Whether `m` meets the spec (stable, and every bound).
+    /// Whether `m` meets the spec: stable, and every bound (a margin that does not exist, no
+    /// crossover, is infinite and meets its floor; a NaN meets no bound).
     pub fn satisfied_by(&self, m: &Margins) -> bool {
-        self.violation(m) <= 0.0
+        let below = |bound: Option<f64>, v: f64| bound.is_none_or(|b| v <= b);
+        let above = |bound: Option<f64>, v: Option<f64>| bound.is_none_or(|b| v.is_none_or(|v| v >= b));
+        m.stable
+            && below(self.ms, m.ms)
+            && below(self.mt, m.mt)
+            && below(self.mks, m.mks)
+            && above(self.gm, m.gm)
+            && above(self.pm, m.pm)
     }
 }
 
@@ -500,7 +508,8 @@ pub struct ConstrainedOptimum {
     pub seed: Option<usize>,
     /// Grid points.
     pub grid_points: usize,
-    /// Objective runs, pruned or not (the grid's passes and the polish).
+    /// Objective runs, pruned or not (the grid's passes and the polish; a point of the polish
+    /// that the cheap test rejects makes no run).
     pub evaluations: usize,
     /// Refined margin evaluations: the candidates that beat the best feasible point before them
     /// and that [`FrequencyResponse::exceeds`] could not reject, in the grid's passes and the
@@ -577,7 +586,7 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
     fn first_feasible(&self, candidates: &[(f64, usize)]) -> (Option<(f64, usize)>, usize) {
         for (checks, &(v, idx)) in candidates.iter().enumerate() {
             let Ok(g) = self.problem.bounds.gains(self.layout.point(idx)) else { continue };
-            if self.problem.spec.satisfied_by(&self.problem.fr.margins(g, &self.problem.options)) {
+            if self.problem.spec.satisfied_by(&self.problem.margins(g)) {
                 return (Some((v, idx)), checks + 1);
             }
         }
@@ -706,7 +715,7 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         evaluations += 1;
         if start.is_none_or(|(best, _)| v < best) {
             margin_evaluations += 1;
-            if spec.satisfied_by(&fr.margins(g, &options)) {
+            if spec.satisfied_by(&pass.problem.margins(g)) {
                 (start, seed) = (Some((v, g)), Some(k));
             }
         }
@@ -783,6 +792,19 @@ struct Problem<'a, P> {
     bounds: &'a GainBox,
 }
 
+impl<P> Problem<'_, P> {
+    /// The margins that decide whether `gains` meet the spec: with a gain or phase margin in it,
+    /// all of them refined; otherwise only its peaks ([`FrequencyResponse::margins_refining`]),
+    /// which decide it the same way at a fraction of the cost.
+    fn margins(&self, gains: Gains) -> Margins {
+        if self.spec.gm().is_some() || self.spec.pm().is_some() {
+            self.fr.margins(gains, &self.options)
+        } else {
+            self.fr.margins_refining(gains, &self.options, self.spec.peak_bounds())
+        }
+    }
+}
+
 /// The polish of [`find_constrained_optimum`] from the feasible grid point `start` of value
 /// `start_value`: `(value, gains, objective runs, refined margin evaluations)`, the grid point
 /// itself if nothing feasible beats it.
@@ -844,15 +866,18 @@ fn nelder_mead_on_cheap_test<P: Plant + Clone>(
         let mut witness = 0usize;
         let mut ran: Vec<(f64, Gains)> = Vec::new();
         let mut best_checked = start_value;
+        let mut round_runs = 0usize;
         let mut objective = |x: &[f64]| {
             let Ok(g) = bounds.gains([x[0], x[1], x[2]]) else { return f64::INFINITY };
-            let v = ev.value(g);
-            if v >= start_value {
-                return v; // not better than the start (or +∞: the objective is never NaN)
-            }
+            // The cheap reject first: it costs a fraction of a run.
             if let Some(k) = fr.exceeds(g, &options, peaks, witness) {
                 witness = k;
                 return f64::INFINITY;
+            }
+            let v = ev.value(g);
+            round_runs += 1;
+            if v >= start_value {
+                return v; // not better than the start (or +∞: the objective is never NaN)
             }
             if eager && v < best_checked {
                 checks += 1;
@@ -864,13 +889,13 @@ fn nelder_mead_on_cheap_test<P: Plant + Clone>(
             ran.push((v, g));
             v
         };
-        let nm = nelder_mead(&mut objective, &start.to_array(), &step, &lo, &hi, nm_options)?;
-        runs += nm.evaluations;
+        nelder_mead(&mut objective, &start.to_array(), &step, &lo, &hi, nm_options)?;
+        runs += round_runs;
         ran.sort_by(|x, y| x.0.total_cmp(&y.0));
         let mut excess = 0.0f64;
         for &(v, g) in ran.iter().take(POLISH_CHECKS) {
             checks += 1;
-            let m = fr.margins(g, &options);
+            let m = problem.margins(g);
             if spec.satisfied_by(&m) {
                 return Ok((Some((v, g)), runs, checks));
             }

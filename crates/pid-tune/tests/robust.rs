@@ -105,6 +105,29 @@ fn an_unstable_loop_never_meets_a_spec() {
 }
 
 #[test]
+fn a_spec_is_met_on_its_bounds_and_never_by_a_nan() {
+    let lp = lag_loop();
+    let m = lp.margins(Gains::new(1.0, 2.0, 0.0).unwrap()).unwrap();
+    assert!(m.stable);
+    // Met with equality, missed by one ulp, on each bound (a margin that is absent meets its floor).
+    let up = |v: f64| f64::from_bits(v.to_bits() + 1);
+    assert!(Spec::none().with_ms(m.ms).unwrap().satisfied_by(&m));
+    assert!(!Spec::none().with_ms(m.ms.next_down()).unwrap().satisfied_by(&m));
+    assert!(Spec::none().with_mt(m.mt).unwrap().satisfied_by(&m));
+    assert!(!Spec::none().with_mt(m.mt.next_down()).unwrap().satisfied_by(&m));
+    if let Some(pm) = m.pm {
+        assert!(Spec::none().with_pm(pm).unwrap().satisfied_by(&m));
+        assert!(!Spec::none().with_pm(up(pm)).unwrap().satisfied_by(&m));
+    }
+    let no_gm = pid_plant::Margins { gm: None, ..m };
+    assert!(Spec::none().with_gm(10.0).unwrap().satisfied_by(&no_gm));
+    // A peak that could not be computed meets no bound on it.
+    let nan = pid_plant::Margins { ms: f64::NAN, ..m };
+    assert!(!Spec::balanced().satisfied_by(&nan));
+    assert!(Spec::none().with_mt(2.0).unwrap().satisfied_by(&nan));
+}
+
+#[test]
 fn the_constrained_optimum_meets_its_spec_and_no_feasible_grid_point_beats_it() {
     let lp = lag_loop();
     let b = small_box();
