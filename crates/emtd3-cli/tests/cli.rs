@@ -360,6 +360,14 @@ fn margins_equal_an_independent_computation_of_the_same_discrete_loop() {
     for key in ["mt", "w180", "wc", "delay_margin", "mks", "bandwidth"] {
         assert!(m[key].is_f64(), "margins lack {key}: {m}");
     }
+    // The continuous model under the continuous PID, from numpy/scipy: |S| on 8·10⁶ frequencies,
+    // the crossovers by Brent's method. Unfiltered, |C S| grows without bound (null).
+    let c = &v["continuous_margins"];
+    for (key, want) in [("ms", 1.4198988883847297), ("gm", 3.5087371302292714), ("pm", 70.05610947953014)] {
+        let got = c[key].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-9 * want, "continuous {key}: {got} against {want}");
+    }
+    assert_eq!((&c["stable"], &c["mks"]), (&serde_json::json!(true), &serde_json::Value::Null));
 }
 
 #[test]

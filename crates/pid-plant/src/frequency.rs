@@ -410,177 +410,266 @@ impl FrequencyResponse {
     }
 
     fn margins_with(&self, c: Controller, what: Refine) -> Margins {
-        let refine = what.crossings;
-        let one = Complex64::new(1.0, 0.0);
-        let n = self.omega.len();
-        // Poles of L at z = 1: the plant's integrators and the controller's integral.
-        let m = self.integrators + usize::from(c.ki != 0.0);
-        let exact = |w: f64| {
-            let ck = c.at(Complex64::from_polar(1.0, -w * self.dt()));
-            (ck, ck * self.plant_at(w))
-        };
-        // |S|, |T|, |C S|: their largest grid values and their largest local maxima, to refine
-        // each (a grid can rank two resonances the wrong way round).
-        let (mut ms, mut mt, mut mks) = (Peak::new(), Peak::new(), Peak::new());
-        let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
-        // |L| and arg(1 + L) at the grid point before.
-        let (mut prev_norm, mut prev_arg) = (0.0, 0.0);
-        let mut winding = 0.0;
-        let mut start_angle = 0.0;
-        let mut gm: Option<(f64, f64)> = None; // (|L|, ω)
-        let mut pm: Option<(f64, f64, f64)> = None; // (pm degrees, ω, delay margin)
-        let mut delay_margin: Option<f64> = None;
-        let mut bandwidth: Option<f64> = None;
-        let s_target = core::f64::consts::FRAC_1_SQRT_2;
-        let mut s_started_below = false;
-        for k in 0..n {
-            let ck = c.at_grid(self.zinv[k], self.integ[k]);
-            let l = ck * self.response[k];
-            let f = one + l;
-            let (f_norm, l_norm, arg) = (norm(f), norm(l), f.arg());
-            let (s, t, cs) = (1.0 / f_norm, l_norm / f_norm, norm(ck) / f_norm);
-            for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
-                peak.push(k, v);
-            }
-            if k == 0 {
-                // The phase of 1 + L as ω → 0⁺ is that of K/(jω)^m for the m poles of L at z = 1
-                // (K real): of the two candidates, the one within π/2 of the first grid point.
-                let base = -(m as f64) * PI / 2.0;
-                let near = |cand: f64| principal(arg - cand).abs();
-                let cand = if near(base) <= near(base + PI) { base } else { base + PI };
-                start_angle = cand;
-                winding = cand + principal(arg - cand);
-                s_started_below = s < s_target;
-            } else {
-                winding += principal(arg - prev_arg);
-                let (w0, w1) = (self.omega[k - 1], self.omega[k]);
-                // Phase crossover: Im L changes sign with Re L < 0.
-                if (prev_l.im < 0.0) != (l.im < 0.0) || l.im == 0.0 {
-                    let cross = if refine {
-                        bisect(w0, w1, |w| exact(w).1.im, prev_l.im)
-                    } else {
-                        interpolate(w0, w1, prev_l.im, l.im)
-                    };
-                    let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
-                    if lc.re < 0.0 && lc.norm() < 1.0 && gm.is_none_or(|(mag, _)| lc.norm() > mag) {
-                        gm = Some((lc.norm(), cross));
-                    }
-                }
-                // Gain crossover: |L| − 1 changes sign.
-                let (g0, g1) = (prev_norm - 1.0, l_norm - 1.0);
-                if (g0 < 0.0) != (g1 < 0.0) {
-                    let cross = if refine {
-                        bisect(w0, w1, |w| exact(w).1.norm() - 1.0, g0)
-                    } else {
-                        interpolate(w0, w1, g0, g1)
-                    };
-                    let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
-                    let margin = principal(lc.arg() + PI);
-                    let deg = margin.to_degrees();
-                    let dm = margin.rem_euclid(2.0 * PI) / cross;
-                    if pm.is_none_or(|(p, _, _)| deg < p) {
-                        pm = Some((deg, cross, dm));
-                    }
-                    delay_margin = Some(delay_margin.map_or(dm, |d: f64| d.min(dm)));
-                }
-                if bandwidth.is_none() && s_started_below && (prev_s < s_target) != (s < s_target) {
-                    bandwidth = Some(if refine {
-                        bisect(w0, w1, |w| (one + exact(w).1).inv().norm() - s_target, prev_s - s_target)
-                    } else {
-                        interpolate(w0, w1, prev_s - s_target, s - s_target)
-                    });
-                }
-            }
-            (prev_l, prev_s, prev_norm, prev_arg) = (l, s, l_norm, arg);
-        }
-        // z = −1 (ω = π/Δt) is itself a phase crossover when L is real and negative there.
-        let last = prev_l;
-        if last.re < 0.0 && last.im.abs() <= 1e-12 * last.norm() && last.norm() < 1.0 {
-            let w = self.omega[n - 1];
-            if gm.is_none_or(|(mag, _)| last.norm() > mag) {
-                gm = Some((last.norm(), w));
-            }
-        }
-        let stable = if c.kp == 0.0 && c.ki == 0.0 && c.kd == 0.0 {
-            // No feedback: L ≡ 0 hides the plant's poles from the count, and the loop is the
-            // plant itself, stable only if every pole is strictly inside the circle.
-            self.unstable_poles == 0 && self.integrators == 0 && !self.on_circle
-        } else if self.on_circle {
-            closed_loop_stable(&self.plant, &c)
-        } else {
-            // The Nyquist criterion on the unit circle, indented outside each pole at z = 1: the
-            // winding of 1 + L equals the plant's poles outside the circle.
-            let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
-            ms.max.is_finite() && (turns - self.unstable_poles as f64).abs() < 0.25
-        };
-        let peak = |mut p: Peak, refine: bool, f: &dyn Fn(f64) -> f64| {
-            p.finish(n - 1);
-            let v = p.max;
-            if !refine || !v.is_finite() {
-                return v;
-            }
-            // Each local maximum of the grid at least half its largest, refined between its
-            // neighbours.
-            let mut best = v;
-            for &(here, k) in &p.local {
-                if here >= 0.5 * v {
-                    let lo = self.omega[k.saturating_sub(1)];
-                    let hi = self.omega[(k + 1).min(n - 1)];
-                    best = best.max(golden_max(lo, hi, f));
-                }
-            }
-            best
-        };
-        // The peaks are suprema over 0 < ω ≤ π/Δt: the limit ω → 0⁺ counts (T → 1 with integral
-        // action, so Mt ≥ 1; S → 1/(1 + L(1)) without).
-        let (s0, t0, cs0) = if m == 0 {
-            let (ck, l) = (Complex64::new(c.kp, 0.0), Complex64::new(c.kp, 0.0) * self.plant_at(0.0));
-            ((one + l).inv().norm(), (l / (one + l)).norm(), (ck / (one + l)).norm())
-        } else if self.integrators == 0 {
-            (0.0, 1.0, self.plant_at(0.0).inv().norm())
-        } else {
-            (0.0, 1.0, 0.0)
-        };
-        for (peak, v) in [(&mut ms, s0), (&mut mt, t0), (&mut mks, cs0)] {
-            if v > peak.max {
-                peak.max = v;
-            }
-        }
-        let s_at = |w: f64| (one + exact(w).1).inv().norm();
-        let t_at = |w: f64| {
-            let l = exact(w).1;
-            (l / (one + l)).norm()
-        };
-        let cs_at = |w: f64| {
-            let (ck, l) = exact(w);
-            (ck / (one + l)).norm()
-        };
-        Margins {
-            stable,
-            ms: peak(ms, what.peaks[0], &s_at),
-            mt: peak(mt, what.peaks[1], &t_at),
-            gm: gm.map(|(mag, _)| 1.0 / mag),
-            w180: gm.map(|(_, w)| w),
-            pm: pm.map(|(p, _, _)| p),
-            wc: pm.map(|(_, w, _)| w),
-            delay_margin,
-            mks: peak(mks, what.peaks[2], &cs_at),
-            bandwidth,
-        }
+        margins_of(&Discrete { fr: self, c }, what)
     }
 }
 
-/// What [`FrequencyResponse::margins_with`] refines beyond the grid: the peaks `Ms`, `Mt`, `Mks`,
+/// A loop's response as the margins read it: on a grid of frequencies and at any frequency, with
+/// what the Nyquist count needs to know of the plant. The discrete loop on the unit circle
+/// ([`FrequencyResponse`]) and a continuous-time model on the imaginary axis
+/// ([`crate::TransferFunction::margins`]).
+pub(crate) trait LoopSource {
+    /// The grid's frequencies, rad/s, ascending.
+    fn omega(&self) -> &[f64];
+    /// `(C, L)` at grid point `k`.
+    fn grid(&self, k: usize) -> (Complex64, Complex64);
+    /// `(C, L)` at any frequency.
+    fn exact(&self, w: f64) -> (Complex64, Complex64);
+    /// The plant's steady-state response `P` at `ω = 0` (where it has no integrator).
+    fn plant_dc(&self) -> Complex64;
+    /// `(Kp, Ki ≠ 0, any feedback at all)`.
+    fn feedback(&self) -> (f64, bool, bool);
+    /// The plant's poles at the origin of its plane (`z = 1`, `s = 0`), and strictly on the
+    /// unstable side of its boundary (outside the unit circle, in the right half plane).
+    fn poles(&self) -> (usize, usize);
+    /// Plant poles on the boundary elsewhere: the count of encirclements is then not used, and
+    /// [`LoopSource::stable_otherwise`] decides.
+    fn on_boundary(&self) -> bool;
+    /// Stability decided from the closed loop's poles.
+    fn stable_otherwise(&self) -> bool;
+    /// Whether the grid ends at the Nyquist frequency `π/Δt` (`z = −1`, itself a phase crossover
+    /// when `L` is real and negative there).
+    fn ends_at_nyquist(&self) -> bool;
+    /// The argument of `1 + L` where the contour closes beyond the grid's last frequency, if it
+    /// does not end on the real axis: the winding from the last grid point on is the principal
+    /// difference (`|L|` has rolled off, or keeps a constant modulus below 1, past the grid).
+    fn closing_arg(&self) -> Option<f64>;
+    /// The suprema of `|S|`, `|T|`, `|C S|` beyond the grid's last frequency, and whether the
+    /// loop is unstable from there (a delay turning a loop gain of 1 or more at every frequency
+    /// above the grid).
+    fn beyond(&self) -> ([f64; 3], bool);
+}
+
+/// The discrete loop of a [`FrequencyResponse`] with one controller.
+struct Discrete<'a> {
+    fr: &'a FrequencyResponse,
+    c: Controller,
+}
+
+impl LoopSource for Discrete<'_> {
+    fn omega(&self) -> &[f64] {
+        &self.fr.omega
+    }
+    #[inline]
+    fn grid(&self, k: usize) -> (Complex64, Complex64) {
+        let ck = self.c.at_grid(self.fr.zinv[k], self.fr.integ[k]);
+        (ck, ck * self.fr.response[k])
+    }
+    fn exact(&self, w: f64) -> (Complex64, Complex64) {
+        let ck = self.c.at(Complex64::from_polar(1.0, -w * self.fr.dt()));
+        (ck, ck * self.fr.plant_at(w))
+    }
+    fn plant_dc(&self) -> Complex64 {
+        self.fr.plant_at(0.0)
+    }
+    fn feedback(&self) -> (f64, bool, bool) {
+        let c = self.c;
+        (c.kp, c.ki != 0.0, !(c.kp == 0.0 && c.ki == 0.0 && c.kd == 0.0))
+    }
+    fn poles(&self) -> (usize, usize) {
+        (self.fr.integrators, self.fr.unstable_poles)
+    }
+    fn on_boundary(&self) -> bool {
+        self.fr.on_circle
+    }
+    fn stable_otherwise(&self) -> bool {
+        closed_loop_stable(&self.fr.plant, &self.c)
+    }
+    fn ends_at_nyquist(&self) -> bool {
+        true
+    }
+    fn closing_arg(&self) -> Option<f64> {
+        None // z = −1, where L is real: the two halves of the circle meet there
+    }
+    fn beyond(&self) -> ([f64; 3], bool) {
+        ([0.0; 3], false)
+    }
+}
+
+/// The margins of the loop `src` (see [`Margins`]), refining what `what` says beyond the grid.
+pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
+    let refine = what.crossings;
+    let one = Complex64::new(1.0, 0.0);
+    let omega = src.omega();
+    let n = omega.len();
+    let (kp, has_integral, has_feedback) = src.feedback();
+    let (integrators, unstable_poles) = src.poles();
+    // Poles of L at z = 1 (s = 0): the plant's integrators and the controller's integral.
+    let m = integrators + usize::from(has_integral);
+    let exact = |w: f64| src.exact(w);
+    // |S|, |T|, |C S|: their largest grid values and their largest local maxima, to refine
+    // each (a grid can rank two resonances the wrong way round).
+    let (mut ms, mut mt, mut mks) = (Peak::new(), Peak::new(), Peak::new());
+    let (mut prev_l, mut prev_s) = (Complex64::new(0.0, 0.0), 0.0);
+    // |L| and arg(1 + L) at the grid point before.
+    let (mut prev_norm, mut prev_arg) = (0.0, 0.0);
+    let mut winding = 0.0;
+    let mut start_angle = 0.0;
+    let mut gm: Option<(f64, f64)> = None; // (|L|, ω)
+    let mut pm: Option<(f64, f64, f64)> = None; // (pm degrees, ω, delay margin)
+    let mut delay_margin: Option<f64> = None;
+    let mut bandwidth: Option<f64> = None;
+    let s_target = core::f64::consts::FRAC_1_SQRT_2;
+    let mut s_started_below = false;
+    for k in 0..n {
+        let (ck, l) = src.grid(k);
+        let f = one + l;
+        let (f_norm, l_norm, arg) = (norm(f), norm(l), f.arg());
+        let (s, t, cs) = (1.0 / f_norm, l_norm / f_norm, norm(ck) / f_norm);
+        for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
+            peak.push(k, v);
+        }
+        if k == 0 {
+            // The phase of 1 + L as ω → 0⁺ is that of K/(jω)^m for the m poles of L at z = 1
+            // (K real): of the two candidates, the one within π/2 of the first grid point.
+            let base = -(m as f64) * PI / 2.0;
+            let near = |cand: f64| principal(arg - cand).abs();
+            let cand = if near(base) <= near(base + PI) { base } else { base + PI };
+            start_angle = cand;
+            winding = cand + principal(arg - cand);
+            s_started_below = s < s_target;
+        } else {
+            winding += principal(arg - prev_arg);
+            let (w0, w1) = (omega[k - 1], omega[k]);
+            // Phase crossover: Im L changes sign with Re L < 0.
+            if (prev_l.im < 0.0) != (l.im < 0.0) || l.im == 0.0 {
+                let cross = if refine {
+                    bisect(w0, w1, |w| exact(w).1.im, prev_l.im)
+                } else {
+                    interpolate(w0, w1, prev_l.im, l.im)
+                };
+                let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
+                if lc.re < 0.0 && lc.norm() < 1.0 && gm.is_none_or(|(mag, _)| lc.norm() > mag) {
+                    gm = Some((lc.norm(), cross));
+                }
+            }
+            // Gain crossover: |L| − 1 changes sign.
+            let (g0, g1) = (prev_norm - 1.0, l_norm - 1.0);
+            if (g0 < 0.0) != (g1 < 0.0) {
+                let cross =
+                    if refine { bisect(w0, w1, |w| exact(w).1.norm() - 1.0, g0) } else { interpolate(w0, w1, g0, g1) };
+                let lc = if refine { exact(cross).1 } else { lerp(prev_l, l, w0, w1, cross) };
+                let margin = principal(lc.arg() + PI);
+                let deg = margin.to_degrees();
+                let dm = margin.rem_euclid(2.0 * PI) / cross;
+                if pm.is_none_or(|(p, _, _)| deg < p) {
+                    pm = Some((deg, cross, dm));
+                }
+                delay_margin = Some(delay_margin.map_or(dm, |d: f64| d.min(dm)));
+            }
+            if bandwidth.is_none() && s_started_below && (prev_s < s_target) != (s < s_target) {
+                bandwidth = Some(if refine {
+                    bisect(w0, w1, |w| (one + exact(w).1).inv().norm() - s_target, prev_s - s_target)
+                } else {
+                    interpolate(w0, w1, prev_s - s_target, s - s_target)
+                });
+            }
+        }
+        (prev_l, prev_s, prev_norm, prev_arg) = (l, s, l_norm, arg);
+    }
+    // z = −1 (ω = π/Δt) is itself a phase crossover when L is real and negative there.
+    let last = prev_l;
+    if src.ends_at_nyquist() && last.re < 0.0 && last.im.abs() <= 1e-12 * last.norm() && last.norm() < 1.0 {
+        let w = omega[n - 1];
+        if gm.is_none_or(|(mag, _)| last.norm() > mag) {
+            gm = Some((last.norm(), w));
+        }
+    }
+    let (beyond, unstable_beyond) = src.beyond();
+    let stable = if !has_feedback {
+        // No feedback: L ≡ 0 hides the plant's poles from the count, and the loop is the
+        // plant itself, stable only if every pole is strictly on the stable side.
+        unstable_poles == 0 && integrators == 0 && !src.on_boundary()
+    } else if unstable_beyond {
+        false
+    } else if src.on_boundary() {
+        src.stable_otherwise()
+    } else {
+        // The Nyquist criterion on the unit circle, indented outside each pole at z = 1: the
+        // winding of 1 + L equals the plant's poles outside the circle.
+        let winding = src.closing_arg().map_or(winding, |a| winding + principal(a - prev_arg));
+        let turns = (2.0 * (winding - start_angle) - m as f64 * PI) / (2.0 * PI);
+        ms.max.is_finite() && (turns - unstable_poles as f64).abs() < 0.25
+    };
+    let peak = |mut p: Peak, refine: bool, f: &dyn Fn(f64) -> f64| {
+        p.finish(n - 1);
+        let v = p.max;
+        if !refine || !v.is_finite() {
+            return v;
+        }
+        // Each local maximum of the grid at least half its largest, refined between its
+        // neighbours.
+        let mut best = v;
+        for &(here, k) in &p.local {
+            if here >= 0.5 * v {
+                let lo = omega[k.saturating_sub(1)];
+                let hi = omega[(k + 1).min(n - 1)];
+                best = best.max(golden_max(lo, hi, f));
+            }
+        }
+        best
+    };
+    // The peaks are suprema over 0 < ω ≤ π/Δt: the limit ω → 0⁺ counts (T → 1 with integral
+    // action, so Mt ≥ 1; S → 1/(1 + L(1)) without).
+    let (s0, t0, cs0) = if m == 0 {
+        let (ck, l) = (Complex64::new(kp, 0.0), Complex64::new(kp, 0.0) * src.plant_dc());
+        ((one + l).inv().norm(), (l / (one + l)).norm(), (ck / (one + l)).norm())
+    } else if integrators == 0 {
+        (0.0, 1.0, src.plant_dc().inv().norm())
+    } else {
+        (0.0, 1.0, 0.0)
+    };
+    // And beyond the grid's last frequency (nothing for the discrete loop, which ends at π/Δt).
+    let [s_inf, t_inf, cs_inf] = beyond;
+    for (peak, v) in [(&mut ms, s0.max(s_inf)), (&mut mt, t0.max(t_inf)), (&mut mks, cs0.max(cs_inf))] {
+        if v > peak.max {
+            peak.max = v;
+        }
+    }
+    let s_at = |w: f64| (one + exact(w).1).inv().norm();
+    let t_at = |w: f64| {
+        let l = exact(w).1;
+        (l / (one + l)).norm()
+    };
+    let cs_at = |w: f64| {
+        let (ck, l) = exact(w);
+        (ck / (one + l)).norm()
+    };
+    Margins {
+        stable,
+        ms: peak(ms, what.peaks[0], &s_at),
+        mt: peak(mt, what.peaks[1], &t_at),
+        gm: gm.map(|(mag, _)| 1.0 / mag),
+        w180: gm.map(|(_, w)| w),
+        pm: pm.map(|(p, _, _)| p),
+        wc: pm.map(|(_, w, _)| w),
+        delay_margin,
+        mks: peak(mks, what.peaks[2], &cs_at),
+        bandwidth,
+    }
+}
+
+/// What [`margins_of`] refines beyond the grid: the peaks `Ms`, `Mt`, `Mks`,
 /// and the crossings (gain and phase crossovers, the bandwidth).
 #[derive(Debug, Clone, Copy)]
-struct Refine {
+pub(crate) struct Refine {
     peaks: [bool; 3],
     crossings: bool,
 }
 
 impl Refine {
-    const ALL: Self = Self { peaks: [true; 3], crossings: true };
-    const NONE: Self = Self { peaks: [false; 3], crossings: false };
+    pub(crate) const ALL: Self = Self { peaks: [true; 3], crossings: true };
+    pub(crate) const NONE: Self = Self { peaks: [false; 3], crossings: false };
 }
 
 /// The local maxima of a curve sampled on the grid that are refined beyond it: its largest few.

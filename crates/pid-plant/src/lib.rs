@@ -20,7 +20,8 @@
 //!   steady-state error, total variation of `u`.
 //! * [`Margins`] — the loop's robustness margins (`Ms`, `Mt`, gain and phase margins with their
 //!   crossovers, delay margin, `Mks`, bandwidth) from its exact discrete frequency response
-//!   ([`FrequencyResponse`], [`ClosedLoop::margins`]).
+//!   ([`FrequencyResponse`], [`ClosedLoop::margins`]), and a continuous-time model's under the
+//!   continuous PID ([`TransferFunction::margins`]).
 //! * [`batch`] — [`ClosedLoop::ise_batch`]: many gain triples on one loop at once, in SIMD lanes,
 //!   bit-identical to one run at a time (the optimum search and random search use it).
 //! * [`paper`] — the paper's plant, loop and gain boxes.
@@ -58,6 +59,7 @@ pub struct ReadmeDoctests;
 
 pub mod batch;
 mod closed_loop;
+mod continuous;
 mod dead_time;
 mod discrete;
 mod error;

@@ -314,3 +314,166 @@ fn no_control_is_stable_only_on_a_stable_plant() {
         assert_eq!(radius < 1.0 - 1e-12, want, "{g:?}: radius {radius}");
     }
 }
+
+// The continuous-time model's margins (`TransferFunction::margins`).
+
+#[test]
+fn p_control_of_a_continuous_lag_has_its_closed_form_margins() {
+    // K/(Ts + 1) under Kp: |L| = 1 at ω = √((Kp K)² − 1)/T, PM = 180° − atan(ωT), no phase
+    // crossover; |S| rises from 1/(1 + Kp K) at ω = 0 towards 1 as ω → ∞ (Ms = 1, a supremum),
+    // |T| is largest at ω = 0 (Mt = Kp K/(1 + Kp K)), |C S| tends to Kp.
+    let (k, t, kp) = (2.0, 5.0, 3.0);
+    let g = TransferFunction::new(&[k], &[t, 1.0]).unwrap();
+    let m = g.margins(Gains::new(kp, f64::INFINITY, 0.0).unwrap(), None).unwrap();
+    let wc = ((kp * k).powi(2) - 1.0).sqrt() / t;
+    assert!(m.stable);
+    assert!(rel(m.wc.unwrap(), wc) < 1e-12, "{:?}", m.wc);
+    assert!(rel(m.pm.unwrap(), 180.0 - (wc * t).atan().to_degrees()) < 1e-12);
+    assert_eq!((m.gm, m.w180), (None, None));
+    assert!(rel(m.ms, 1.0) < 1e-6 && m.ms <= 1.0 + 1e-12, "{}", m.ms);
+    assert!(rel(m.mt, kp * k / (1.0 + kp * k)) < 1e-12);
+    assert!(rel(m.mks, kp) < 1e-6);
+}
+
+#[test]
+fn p_control_of_a_pure_delay_has_its_closed_form_margins_beyond_any_grid() {
+    // L = Kp e^{−jωθ} circles at radius Kp for ever: Ms = 1/(1 − Kp), Mt = Kp/(1 − Kp), GM = 1/Kp
+    // at ω = π/θ; Kp ≥ 1 is unstable (infinitely many right-half-plane poles).
+    let g = TransferFunction::new(&[1.0], &[1.0]).unwrap().with_dead_time(0.7).unwrap();
+    for kp in [0.2, 0.5, 0.9] {
+        let m = g.margins(Gains::new(kp, f64::INFINITY, 0.0).unwrap(), None).unwrap();
+        assert!(m.stable, "{kp}");
+        assert!(rel(m.ms, 1.0 / (1.0 - kp)) < 1e-12, "{kp}: {}", m.ms);
+        assert!(rel(m.mt, kp / (1.0 - kp)) < 1e-12);
+        assert!(rel(m.gm.unwrap(), 1.0 / kp) < 1e-12);
+        assert!(rel(m.w180.unwrap(), PI / 0.7) < 1e-9);
+        assert_eq!(m.pm, None);
+    }
+    assert!(!g.margins(Gains::new(1.2, f64::INFINITY, 0.0).unwrap(), None).unwrap().stable);
+}
+
+#[test]
+fn a_continuous_unstable_lag_is_stabilised_where_its_closed_loop_poles_say() {
+    // 1/(s − 1) under PI: s² + (Kp − 1) s + Ki = 0, stable iff Kp > 1 (Ki > 0). With a delay of
+    // 0.2 s under P control, s − 1 + Kp e^{−0.2 s} = 0: a root crosses at s = 0 for Kp = 1 and at
+    // s = ±jω with atan ω = 0.2 ω (ω = 7.1602) for Kp = √(1 + ω²) = 7.2297.
+    let g = TransferFunction::new(&[1.0], &[1.0, -1.0]).unwrap();
+    for (kp, want) in [(0.5, false), (0.99, false), (1.01, true), (3.0, true)] {
+        let m = g.margins(Gains::new(kp, 4.0, 0.0).unwrap(), None).unwrap();
+        assert_eq!(m.stable, want, "Kp {kp}");
+    }
+    let delayed = g.with_dead_time(0.2).unwrap();
+    for (kp, want) in [(0.95, false), (1.05, true), (4.0, true), (7.2, true), (7.26, false)] {
+        let m = delayed.margins(Gains::new(kp, f64::INFINITY, 0.0).unwrap(), None).unwrap();
+        assert_eq!(m.stable, want, "Kp {kp}");
+    }
+}
+
+/// The continuous loop's |S| by brute force: a linear grid of a million frequencies, the PID and
+/// the plant evaluated from their formulas.
+fn brute_force_ms(k: f64, t1: f64, t2: f64, theta: f64, g: Gains, tf: f64) -> f64 {
+    let j = Complex64::new(0.0, 1.0);
+    let hi = 200.0 / theta.max(0.05).min(t2);
+    (1..=1_000_000)
+        .map(|i| {
+            let w = hi * i as f64 / 1e6;
+            let s = j * w;
+            let p = k * (-s * theta).exp() / ((t1 * s + 1.0) * (t2 * s + 1.0));
+            let c = g.kp() * (1.0 + 1.0 / (g.ti() * s) + g.td() * s / (tf * s + 1.0));
+            (1.0 / (1.0 + c * p)).norm()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn continuous_margins_match_a_brute_force_evaluation_and_the_sampled_loops_limit() {
+    for (k, t1, t2, theta, gains) in [
+        (1.0, 10.0, 2.0, 1.0, Gains::new(3.0, 9.0, 1.5).unwrap()),
+        (2.5, 4.0, 0.5, 0.3, Gains::new(1.2, 3.0, 0.4).unwrap()),
+        (0.4, 30.0, 5.0, 6.0, Gains::new(4.0, 25.0, 4.0).unwrap()),
+    ] {
+        let filter = DerivativeFilter::Ratio(10.0);
+        let tf = TransferFunction::new(&[k], &[t1 * t2, t1 + t2, 1.0]).unwrap().with_dead_time(theta).unwrap();
+        let m = tf.margins(gains, Some(filter)).unwrap();
+        assert!(m.stable);
+        let brute = brute_force_ms(k, t1, t2, theta, gains, gains.td() / 10.0);
+        assert!(rel(m.ms, brute) < 1e-6, "{tf:?}: {} against {brute}", m.ms);
+        // The loop sampled ever faster (ZOH, the discrete PID) approaches the continuous one: its
+        // margins' errors shrink in proportion to Δt (a hold is half a sample's delay).
+        let sampled = |dt: f64| {
+            let plant = DiscretePlant::new(&tf, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+            let options = PidOptions { derivative_filter: Some(filter), ..PidOptions::default() };
+            FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap().margins(gains, &options)
+        };
+        let (coarse, fine) = (theta / 20.0, theta / 200.0);
+        let (a, b) = (sampled(coarse), sampled(fine));
+        for (x, y, z) in [
+            (a.ms, b.ms, m.ms),
+            (a.pm.unwrap(), b.pm.unwrap(), m.pm.unwrap()),
+            (a.gm.unwrap(), b.gm.unwrap(), m.gm.unwrap()),
+        ] {
+            assert!(rel(y, z) < 0.2 * rel(x, z) + 1e-9, "{tf:?}: {x} → {y}, continuous {z}");
+            assert!(rel(y, z) < 0.01, "{tf:?}: {y} against {z}");
+        }
+    }
+}
+
+#[test]
+fn a_continuous_loop_that_cannot_be_evaluated_is_an_error() {
+    let biproper = TransferFunction::new(&[1.0, 1.0], &[2.0, 1.0]).unwrap();
+    let pid = Gains::new(1.0, 2.0, 0.5).unwrap();
+    assert!(matches!(biproper.margins(pid, None), Err(PlantError::InvalidParameter { name: "derivative filter", .. })));
+    assert!(biproper.margins(pid, Some(DerivativeFilter::Ratio(10.0))).is_ok());
+    let oscillator = TransferFunction::new(&[1.0], &[1.0, 0.0, 4.0]).unwrap();
+    assert!(matches!(oscillator.margins(pid, None), Err(PlantError::InvalidParameter { name: "model", .. })));
+}
+
+/// `a · b` for polynomials in descending powers.
+fn poly_mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+    let mut c = vec![0.0; a.len() + b.len() - 1];
+    for (i, &x) in a.iter().enumerate() {
+        for (j, &y) in b.iter().enumerate() {
+            c[i + j] += x * y;
+        }
+    }
+    c
+}
+
+/// `a + b` for polynomials in descending powers.
+fn poly_add(a: &[f64], b: &[f64]) -> Vec<f64> {
+    let n = a.len().max(b.len());
+    let at = |p: &[f64], k: usize| if k + p.len() >= n { p[k + p.len() - n] } else { 0.0 };
+    (0..n).map(|k| at(a, k) + at(b, k)).collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// Without a dead time the continuous loop's poles are the roots of
+    /// `s (1 + T_f s) D(s) + N(s) (Kp s (1 + T_f s) + Ki (1 + T_f s) + Kd s²)`: the Nyquist count
+    /// of `TransferFunction::margins` agrees with them, for stable and unstable plants.
+    #[test]
+    fn continuous_stability_agrees_with_the_closed_loop_poles(
+        a1 in -2.0f64..3.0, a0 in -1.0f64..2.0, b0 in 0.2f64..3.0, zero in prop::option::of(-2.0f64..2.0),
+        kp in 0.05f64..10.0, ti in 0.2f64..20.0, td in 0.0f64..2.0, n in 2.0f64..20.0,
+    ) {
+        let num = match zero { Some(z) => vec![b0, -b0 * z], None => vec![b0] };
+        let den = [1.0, a1, a0];
+        let plant = TransferFunction::new(&num, &den).unwrap();
+        let gains = Gains::new(kp, ti, td).unwrap();
+        let tf = td / n;
+        let filter = if td > 0.0 { Some(DerivativeFilter::Ratio(n)) } else { None };
+        // Skip plants with poles on or within rounding of the imaginary axis (refused, or decided
+        // by rounding), and loops with a closed-loop pole within rounding of it.
+        prop_assume!(plant.poles().iter().all(|&(re, _)| re.abs() > 1e-3));
+        let (ki, kd) = (gains.ki(), gains.kd());
+        let filt = [tf, 1.0];
+        let c_num = poly_add(&poly_add(&poly_mul(&[kp, 0.0], &filt), &poly_mul(&[ki], &filt)), &[kd, 0.0, 0.0]);
+        let char = poly_add(&poly_mul(&poly_mul(&[1.0, 0.0], &filt), &den), &poly_mul(&num, &c_num));
+        let poles = TransferFunction::new(&[1.0], &char).unwrap().poles();
+        let max_re = poles.iter().map(|&(re, _)| re).fold(f64::NEG_INFINITY, f64::max);
+        prop_assume!(max_re.abs() > 1e-4);
+        let m = plant.margins(gains, filter).unwrap();
+        prop_assert_eq!(m.stable, max_re < 0.0, "poles {:?}", poles);
+    }
+}
