@@ -179,6 +179,10 @@ pub struct Emtd3Config {
     pub deterministic_policy: DeterministicPolicy,
 }
 
+/// The range [`Emtd3Config::log_std_bounds`] must lie in: `exp` of either end is far inside
+/// `f64`, and beyond it a std explores nothing more (below) or only saturates the `tanh` (above).
+pub const LOG_STD_RANGE: (f64, f64) = (-50.0, 10.0);
+
 impl Emtd3Config {
     /// Table II as printed, Case I.
     pub fn table_ii_case_i() -> Self {
@@ -263,8 +267,13 @@ impl Emtd3Config {
         if self.batch_size > MAX_BATCH_SIZE {
             return bad("batch_size", self.batch_size as f64, "at most MAX_BATCH_SIZE (65536)");
         }
-        if self.buffer_size == 0 {
-            return bad("buffer_size", 0.0, ">= 1");
+        if self.buffer_size < self.batch_size {
+            return bad(
+                "buffer_size",
+                self.buffer_size as f64,
+                "at least batch_size: a minibatch smaller than the buffer can hold is drawn over and over from the same \
+                 transitions",
+            );
         }
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", self.gamma, "in [0, 1]");
@@ -313,6 +322,14 @@ impl Emtd3Config {
         if self.exploration_noise.value(u64::MAX) < 0.0 {
             return bad("exploration_noise", self.exploration_noise.value(u64::MAX), ">= 0 at the end of its schedule");
         }
+        if self.hidden.is_empty() {
+            return bad(
+                "hidden layers",
+                0.0,
+                "at least one: a critic linear in the state and the action has no maximum inside the box, so the \
+                 actor runs to its edges",
+            );
+        }
         if let Some(&w) = self.hidden.iter().find(|&&w| w == 0) {
             return bad("hidden width", w as f64, ">= 1");
         }
@@ -328,12 +345,33 @@ impl Emtd3Config {
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return bad("log_std_bounds", lo, "finite lo < hi");
         }
+        if lo < LOG_STD_RANGE.0 {
+            return bad("log_std_bounds low", lo, "at least −50: a std below e^−50 is no exploration at all");
+        }
+        if hi > LOG_STD_RANGE.1 {
+            return bad(
+                "log_std_bounds high",
+                hi,
+                "at most 10: a std above e^10 in pre-tanh units only pins every action to the box's edges",
+            );
+        }
+        if let Algorithm::Emtd3 { warmup: 0, .. } = self.algorithm {
+            return bad("warmup", 0.0, ">= 1 (EMTD3 without a warm-up is TD3: use Algorithm::Td3)");
+        }
         Ok(())
     }
 
-    /// Additionally checks the run's length: EMTD3's warm-up must end within it.
+    /// Additionally checks the run's length: EMTD3's warm-up must end within it, and a minibatch
+    /// must not be larger than the run (it would draw the same transitions over and over).
     pub fn validate_for(&self, interactions: u64) -> Result<()> {
         self.validate()?;
+        if self.batch_size as u64 > interactions {
+            return Err(Emtd3Error::InvalidConfig {
+                what: "batch_size",
+                value: self.batch_size as f64,
+                expected: "at most the run's interactions (a larger minibatch repeats the same transitions)",
+            });
+        }
         if let Algorithm::Emtd3 { warmup, .. } = self.algorithm
             && warmup >= interactions
         {

@@ -156,6 +156,14 @@ impl<P: Plant> PidTuningEnv<P> {
         };
         let scale = match config.reward_scale {
             RewardScale::ZeroControl if ise0 > 0.0 && ise0.is_finite() => 1.0 / ise0,
+            RewardScale::ZeroControl if ise0 == 0.0 => {
+                return bad(
+                    "the loop's ISE without control",
+                    0.0,
+                    "a loop with something to control: at a setpoint of 0 with no disturbance there is none; give a \
+                     setpoint step or a load disturbance",
+                );
+            }
             RewardScale::ZeroControl => {
                 return bad("reward_scale (zero-control ISE)", ise0, "a positive, finite ISE without control");
             }
@@ -165,6 +173,13 @@ impl<P: Plant> PidTuningEnv<P> {
         let y_scale = setpoint.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12);
         let a = lp.actuator();
         let u_scale = a.min().abs().max(a.max().abs());
+        if config.stride > lp.horizon() {
+            return bad(
+                "stride",
+                config.stride as f64,
+                "at most the loop's horizon (samples): a longer stride keeps one sample of each run in the state",
+            );
+        }
         let samples = lp.horizon().div_ceil(config.stride);
         let mut env = Self {
             lp,

@@ -21,7 +21,7 @@ use rl_core::RlError;
 #[non_exhaustive]
 pub enum Emtd3Error {
     /// A hyperparameter outside its domain.
-    #[error("invalid configuration: {what} = {value} ({expected})")]
+    #[error("invalid configuration: {what} = {} ({expected})", short(.value))]
     InvalidConfig {
         /// The setting.
         what: &'static str,
@@ -107,4 +107,11 @@ impl From<Emtd3Error> for RlError {
             other => RlError::Agent(Box::new(other)),
         }
     }
+}
+
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
+/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
+/// three hundred digits).
+pub(crate) fn short(v: &f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
 }

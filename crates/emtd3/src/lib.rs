@@ -44,8 +44,8 @@ mod tune;
 
 pub use agent::{Counters, Emtd3, Emtd3State, LearnedTemperature, NetworkState, Phase};
 pub use config::{
-    Algorithm, DeterministicPolicy, Emtd3Config, HandOff, MAX_BATCH_SIZE, MAX_LEARNING_RATE, PreActivationPenalty,
-    Temperature,
+    Algorithm, DeterministicPolicy, Emtd3Config, HandOff, LOG_STD_RANGE, MAX_BATCH_SIZE, MAX_LEARNING_RATE,
+    PreActivationPenalty, Temperature,
 };
 pub use env::{PidEnvConfig, PidInfo, PidTuningEnv, RewardScale, RewardShape};
 pub use error::{Emtd3Error, Result};

@@ -105,3 +105,20 @@ fn bad_actions_and_settings_are_errors() {
         );
     }
 }
+
+#[test]
+fn an_env_with_nothing_to_control_or_a_stride_past_the_run_is_refused_by_name() {
+    // A setpoint of 0 and no disturbance: the loop has nothing to control.
+    let lp = paper::closed_loop().unwrap();
+    let zero =
+        ClosedLoop::new(lp.plant().clone(), lp.actuator(), lp.options(), Profile::constant(0.0).unwrap(), 200).unwrap();
+    match PidTuningEnv::new(zero, paper::case_i_box(), PidEnvConfig::default()) {
+        Err(e @ Emtd3Error::InvalidConfig { .. }) => assert!(e.to_string().contains("something to control"), "{e}"),
+        other => panic!("{:?}", other.err()),
+    }
+    let long = PidEnvConfig { stride: 201, ..PidEnvConfig::default() };
+    assert!(matches!(
+        PidTuningEnv::new(paper::closed_loop().unwrap(), paper::case_i_box(), long),
+        Err(Emtd3Error::InvalidConfig { what: "stride", .. })
+    ));
+}

@@ -182,6 +182,16 @@ fn bad_training_settings_are_refused_by_name() {
         tamper(&mut bad);
         assert!(matches!(FamilyTrainer::resume(bad), Err(Emtd3Error::BadCheckpoint(_))));
     }
+    // Counters that contradict each other: the agent's against the trainer's, the buffer's
+    // transitions against the interactions.
+    let mut bad = state.clone();
+    bad.agent.counters.interactions += 2;
+    assert!(matches!(FamilyTrainer::resume(bad), Err(Emtd3Error::BadCheckpoint(m)) if m.contains("interaction count")));
+    let mut bad = state.clone();
+    let (od, cap) =
+        (rl_core::ReplayBuffer::observation_dim(&state.buffer), rl_core::ReplayBuffer::capacity(&state.buffer));
+    bad.buffer = rl_core::UniformReplay::new(cap, od, 3).unwrap();
+    assert!(matches!(FamilyTrainer::resume(bad), Err(Emtd3Error::BadCheckpoint(m)) if m.contains("replay buffer")));
     // Stepping past an episode's last run is refused.
     let mut env = FamilyEnv::new(FamilyEnvConfig::default()).unwrap();
     env.reset(0).unwrap();
@@ -204,6 +214,9 @@ fn a_policy_file_is_validated_before_it_runs() {
         f(&mut w);
         PretrainedPolicy::from_json(&w.to_string())
     };
+    // A validation error prints its cause once, not inside serde's message.
+    let m = edit(&|w| w["env"]["features"]["bump_points"] = 12.into()).unwrap_err().to_string();
+    assert_eq!(m.matches("bad pretrained policy").count(), 1, "{m}");
     for (what, result) in [
         ("version", edit(&|w| w["version"] = 99.into())),
         ("an unknown field", edit(&|w| w["extra"] = 1.into())),
@@ -339,6 +352,19 @@ fn tune_refuses_bad_options_and_plants_it_cannot_scale_by_name() {
     )
     .unwrap();
     assert_eq!(name(tune(&mut int, &policy, &o)), "bump test drift");
+    // Nor does an unstable one; the message names both, and the length of the record.
+    let g = TransferFunction::new(&[0.2], &[5.0, -1.0]).unwrap();
+    let p = DiscretePlant::new(&g, 0.5, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let mut unstable = ClosedLoop::new(
+        p,
+        Saturation::new(0.0, 5.0).unwrap(),
+        PidOptions::default(),
+        Profile::constant(1.0).unwrap(),
+        400,
+    )
+    .unwrap();
+    let m = tune(&mut unstable, &policy, &o).unwrap_err().to_string();
+    assert!(m.contains("integrates or is unstable") && m.contains("record longer"), "{m}");
     // An actuator that cannot hold the setpoint.
     let p = DiscretePlant::new(
         &TransferFunction::fopdt(1.0, 10.0, 2.0).unwrap(),

@@ -25,7 +25,7 @@ pub enum NnError {
         cols: usize,
     },
     /// A configuration value outside its domain.
-    #[error("invalid configuration: {what} = {value} ({expected})")]
+    #[error("invalid configuration: {what} = {} ({expected})", short(.value))]
     InvalidConfig {
         /// Which setting.
         what: &'static str,
@@ -41,7 +41,7 @@ pub enum NnError {
         reason: String,
     },
     /// A non-finite value where only finite ones are allowed (a diverged update).
-    #[error("non-finite value in {context} at index {index}: {value}")]
+    #[error("non-finite value in {context} at index {index}: {}", short(.value))]
     NonFinite {
         /// Where.
         context: &'static str,
@@ -62,4 +62,11 @@ pub(crate) fn check_shape(context: &'static str, rows: usize, cols: usize, er: u
     } else {
         Err(NnError::Shape { context, expected_rows: er, expected_cols: ec, rows, cols })
     }
+}
+
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
+/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
+/// three hundred digits).
+pub(crate) fn short(v: &f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
 }

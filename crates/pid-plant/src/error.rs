@@ -19,7 +19,7 @@ pub enum PlantError {
         which: &'static str,
     },
     /// A coefficient (or a recorded sample) was NaN or infinite.
-    #[error("{which} coefficient {index} is not finite: {value}")]
+    #[error("{which} coefficient {index} is not finite: {}", short(.value))]
     NonFiniteCoefficient {
         /// `"numerator"` or `"denominator"`, or the record (`"step response"`, `"step data t"`, …).
         which: &'static str,
@@ -43,7 +43,7 @@ pub enum PlantError {
         den_degree: usize,
     },
     /// The dead time was negative or not finite.
-    #[error("dead time must be finite and >= 0, got {value}")]
+    #[error("dead time must be finite and >= 0, got {}", short(.value))]
     InvalidDeadTime {
         /// The value found.
         value: f64,
@@ -61,13 +61,13 @@ pub enum PlantError {
         samples: f64,
     },
     /// The sampling interval was not a positive finite number.
-    #[error("sampling interval must be finite and > 0, got {value}")]
+    #[error("sampling interval must be finite and > 0, got {}", short(.value))]
     InvalidSamplingInterval {
         /// The value found.
         value: f64,
     },
     /// Saturation limits that are not finite or not ordered.
-    #[error("saturation needs finite u_min < u_max, got [{min}, {max}]")]
+    #[error("saturation needs finite u_min < u_max, got [{}, {}]", short(.min), short(.max))]
     InvalidSaturation {
         /// Lower limit.
         min: f64,
@@ -75,7 +75,7 @@ pub enum PlantError {
         max: f64,
     },
     /// A controller gain that is negative or not finite.
-    #[error("gain {name} must be finite and >= 0, got {value}")]
+    #[error("gain {name} must be finite and >= 0, got {}", short(.value))]
     InvalidGain {
         /// Which gain (`"kp"`, `"ti"`, `"td"`, `"ki"`, `"kd"`).
         name: &'static str,
@@ -83,7 +83,7 @@ pub enum PlantError {
         value: f64,
     },
     /// The integral time of the ideal form was NaN or `<= 0` (it divides).
-    #[error("integral time ti must be > 0 in the ideal form (infinity: no integral action), got {value}")]
+    #[error("integral time ti must be > 0 in the ideal form (infinity: no integral action), got {}", short(.value))]
     InvalidIntegralTime {
         /// The value found.
         value: f64,
@@ -102,7 +102,7 @@ pub enum PlantError {
         hi: f64,
     },
     /// Any other numeric parameter outside its domain.
-    #[error("parameter {name} = {value} is invalid: expected {expected}")]
+    #[error("parameter {name} = {} is invalid: expected {expected}", short(.value))]
     InvalidParameter {
         /// The parameter's name.
         name: &'static str,
@@ -113,10 +113,15 @@ pub enum PlantError {
     },
     /// The plant's output responds to the input of the same sample (direct feedthrough and no
     /// dead time), so a loop that measures before it acts would be algebraic.
-    #[error("algebraic loop: the plant has direct feedthrough and no dead time (add a dead time or use ZOH)")]
+    #[error(
+        "algebraic loop: the sampled plant responds to the input of the same sample (direct feedthrough: a biproper \
+         model under either discretisation, or any model under Tustin's) and has no whole-sample dead time, so a loop \
+         that measures before it acts cannot close; use a strictly proper model under ZOH, or add a dead time of at \
+         least one sample"
+    )]
     AlgebraicLoop,
     /// The closed loop blew up: the output became non-finite or exceeded the divergence bound.
-    #[error("the closed loop diverged at sample {sample}: y = {value}")]
+    #[error("the closed loop diverged at sample {sample}: y = {}", short(.value))]
     Diverged {
         /// First sample at which the bound was exceeded.
         sample: usize,
@@ -124,7 +129,7 @@ pub enum PlantError {
         value: f64,
     },
     /// A size that would exhaust memory or time (checked before anything is allocated).
-    #[error("{what} = {value} is too large: at most {max}")]
+    #[error("{what} = {} is too large: at most {max}", short(.value))]
     TooLarge {
         /// What was too large.
         what: &'static str,
@@ -150,4 +155,11 @@ pub type Result<T> = core::result::Result<T, PlantError>;
 
 pub(crate) fn check_dt(dt: f64) -> Result<f64> {
     if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }) }
+}
+
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
+/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
+/// three hundred digits).
+pub(crate) fn short(v: &f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
 }

@@ -250,3 +250,39 @@ fn back_calculation_with_tracking_time_at_most_half_dt_is_refused() {
     assert!(matches!(r, Err(PlantError::InvalidParameter { name: "tracking_time", .. })));
     assert!(lp.with_options(bc(2.0)).is_ok());
 }
+
+#[test]
+fn messages_name_the_real_cause_and_print_numbers_short() {
+    // A biproper plant under ZOH: the message names the feedthrough, not a switch to ZOH.
+    let biproper = TransferFunction::new(&[1.0, 2.0], &[1.0, 1.0]).unwrap();
+    let p = DiscretePlant::new(&biproper, 0.1, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+    let e = ClosedLoop::new(
+        p,
+        Saturation::new(-1.0, 1.0).unwrap(),
+        PidOptions::default(),
+        Profile::constant(1.0).unwrap(),
+        10,
+    )
+    .err()
+    .unwrap();
+    assert!(matches!(e, PlantError::AlgebraicLoop));
+    let m = e.to_string();
+    assert!(
+        m.contains("biproper") && m.contains("strictly proper model under ZOH") && !m.contains("or use ZOH"),
+        "{m}"
+    );
+    for (e, want) in [
+        (PlantError::InvalidSamplingInterval { value: -1e300 }, "sampling interval must be finite and > 0, got -1e300"),
+        (PlantError::InvalidDeadTime { value: f64::NAN }, "dead time must be finite and >= 0, got NaN"),
+        (
+            PlantError::InvalidSaturation { min: 1e300, max: 0.5 },
+            "saturation needs finite u_min < u_max, got [1e300, 0.5]",
+        ),
+        (
+            PlantError::TooLarge { what: "horizon (samples)", value: 2e7, max: MAX_HORIZON },
+            "horizon (samples) = 20000000 is too large: at most 16777216",
+        ),
+    ] {
+        assert_eq!(e.to_string(), want);
+    }
+}

@@ -26,7 +26,7 @@ pub enum TuneError {
     #[error(transparent)]
     Plant(#[from] PlantError),
     /// A parameter of a rule, an experiment or a search outside its domain.
-    #[error("parameter {name} = {value} is invalid: expected {expected}")]
+    #[error("parameter {name} = {} is invalid: expected {expected}", short(.value))]
     InvalidParameter {
         /// The parameter's name.
         name: &'static str,
@@ -36,7 +36,7 @@ pub enum TuneError {
         expected: &'static str,
     },
     /// A size that would exhaust memory or time (checked before anything is allocated).
-    #[error("{what} = {value} is too large: at most {max}")]
+    #[error("{what} = {} is too large: at most {max}", short(.value))]
     TooLarge {
         /// What was too large.
         what: &'static str,
@@ -46,7 +46,7 @@ pub enum TuneError {
         max: usize,
     },
     /// A recorded sample (of a bump test) that is NaN or infinite.
-    #[error("{which} sample {index} is not finite: {value}")]
+    #[error("{which} sample {index} is not finite: {}", short(.value))]
     NonFiniteSample {
         /// The record (`"step response"`, `"step data t"`, …).
         which: &'static str,
@@ -115,4 +115,11 @@ fn least_violation_words(v: f64) -> String {
     } else {
         "every point checked closes an unstable loop".into()
     }
+}
+
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
+/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
+/// three hundred digits).
+pub(crate) fn short(v: &f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
 }

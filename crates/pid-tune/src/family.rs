@@ -242,7 +242,9 @@ impl BumpScales {
             return Err(TuneError::InvalidParameter {
                 name: "bump test drift",
                 value: drift / settled.abs(),
-                expected: "a settled response (its last tenth within 2 % of the change): record longer, or the plant integrates",
+                expected: "a settled response (its last tenth within 2 % of the change): record longer if the plant is \
+                           slow; a plant that integrates or is unstable never settles, and the pretrained policy \
+                           takes only plants that do",
             });
         }
         let level = 0.632 * settled;

@@ -355,6 +355,16 @@ impl RelayOptions {
         if self.cycles < 2 {
             return bad("relay cycles", self.cycles as f64, ">= 2 steady cycles");
         }
+        // Each steady cycle takes two switches of at least two samples each, and the cycles
+        // before them one more at the least: fewer samples cannot show the cycles asked for.
+        let least = self.cycles.saturating_add(1).saturating_mul(4);
+        if self.max_samples < least {
+            return bad(
+                "relay max_samples",
+                self.max_samples as f64,
+                "at least 4 samples for each of the cycles asked and one cycle to settle (4 (cycles + 1))",
+            );
+        }
         if self.max_samples > pid_plant::MAX_HORIZON {
             return Err(TuneError::TooLarge {
                 what: "relay max_samples",

@@ -114,6 +114,12 @@ pub struct Reduction {
     pub theta: f64,
 }
 
+/// What a rule's default closed-loop time constant is called when it is the model's dead time and
+/// the model has none: the caller gave no `τc` (`λ`), so the error names its default.
+const DEFAULT_TAU_C: &str = "tau_c (by default the model's dead time θ, which is 0 here: give tau_c)";
+/// See [`DEFAULT_TAU_C`].
+const DEFAULT_LAMBDA: &str = "lambda (by default the model's dead time θ, which is 0 here: give lambda)";
+
 /// Roots within this relative distance of each other are one (repeated) root.
 const CLUSTER: f64 = 0.05;
 
@@ -121,6 +127,12 @@ const CLUSTER: f64 = 0.05;
 fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
     if coeffs.len() < 2 {
         return Ok(Vec::new());
+    }
+    // A perfect power a₀ (s − c)ⁿ: any root finder returns its n-fold root as a ring of radius
+    // about |c| ε^{1/n} (a third of |c| for n = 30), too wide to cluster and complex where the
+    // root is real; its coefficients say it exactly.
+    if let Some(c) = perfect_power(coeffs) {
+        return Ok(vec![((c, 0.0), coeffs.len() - 1)]);
     }
     let mut roots = TransferFunction::new(&[1.0], coeffs)?.poles();
     roots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
@@ -148,6 +160,25 @@ fn clustered_roots(coeffs: &[f64]) -> Result<Vec<((f64, f64), usize)>> {
         .collect())
 }
 
+/// `c` if `coeffs` (descending powers, degree `n ≥ 2`) are those of `a₀ (s − c)ⁿ` to 10⁻⁹
+/// relative, coefficient by coefficient.
+fn perfect_power(coeffs: &[f64]) -> Option<f64> {
+    let n = coeffs.len().checked_sub(1).filter(|&n| n >= 2)?;
+    let a0 = coeffs[0];
+    let c = -coeffs[1] / (n as f64 * a0);
+    // a₀ C(n, k) (−c)^k, k = 0 … n.
+    let (mut binomial, mut power) = (1.0f64, 1.0f64);
+    for (k, &have) in coeffs.iter().enumerate() {
+        let want = a0 * binomial * power;
+        if !want.is_finite() || (have - want).abs() > 1e-9 * want.abs() {
+            return None;
+        }
+        binomial = binomial * (n - k) as f64 / (k + 1) as f64;
+        power *= -c;
+    }
+    (c.is_finite() && c != 0.0).then_some(c)
+}
+
 impl Reduction {
     /// Takes `tf` apart, or says why no rule here covers it.
     pub fn of(tf: &TransferFunction) -> Result<Self> {
@@ -172,7 +203,11 @@ impl Reduction {
                 taus.extend(core::iter::repeat_n(-1.0 / re, m));
             } else if im > 0.0 {
                 if complex.is_some() || m > 1 {
-                    return not("the plant has more than one pair of complex poles; no rule here covers it");
+                    return not(
+                        "the plant has more than one pair of complex poles as computed (a pole repeated many times comes \
+                         out of any root finder as a ring of complex roots); no rule here covers it: give a lower-order \
+                         model, a SOPDT say",
+                    );
                 }
                 let w0 = modulus(re, im);
                 complex = Some((1.0 / w0, -re / w0));
@@ -381,7 +416,10 @@ impl Rule {
                 if r.integrating {
                     // k' e^{−θs}/(s(τ₂s + 1)): Kc = 1/(k'(τc + θ)), τI = 4(τc + θ), τD = τ₂ (series).
                     let m = Ipdt::half_rule(plant)?;
-                    let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
+                    let tau_c = match tau_c {
+                        Some(t) => positive("tau_c", t)?,
+                        None => positive(DEFAULT_TAU_C, m.theta)?,
+                    };
                     let (kc, ti) = (1.0 / (m.gain * (tau_c + m.theta)), 4.0 * (tau_c + m.theta));
                     return if m.tau > 0.0 { series_to_ideal(kc, ti, m.tau) } else { Ok(Gains::new(kc, ti, 0.0)?) };
                 }
@@ -389,7 +427,10 @@ impl Rule {
                     // k e^{−θs}/(τ₀²s² + 2ζτ₀s + 1): Kc = 2ζτ₀/(k(τc + θ)), τI = min(2ζτ₀, 4(τc + θ)),
                     // τD = τ₀/(2ζ), ideal form.
                     let m = Underdamped::of(plant)?;
-                    let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
+                    let tau_c = match tau_c {
+                        Some(t) => positive("tau_c", t)?,
+                        None => positive(DEFAULT_TAU_C, m.theta)?,
+                    };
                     let kc = 2.0 * m.zeta * m.tau0 / (m.gain * (tau_c + m.theta));
                     return Ok(Gains::new(
                         kc,
@@ -398,14 +439,20 @@ impl Rule {
                     )?);
                 }
                 let m = Sopdt::half_rule(plant)?;
-                let tau_c = positive("tau_c", tau_c.unwrap_or(m.theta))?;
+                let tau_c = match tau_c {
+                    Some(t) => positive("tau_c", t)?,
+                    None => positive(DEFAULT_TAU_C, m.theta)?,
+                };
                 let kc = m.tau1 / (m.gain * (tau_c + m.theta));
                 let ti = m.tau1.min(4.0 * (tau_c + m.theta));
                 if m.tau2 > 0.0 { series_to_ideal(kc, ti, m.tau2) } else { Ok(Gains::new(kc, ti, 0.0)?) }
             }
             Rule::Imc { lambda } => {
                 let m = Fopdt::half_rule(plant)?;
-                let lambda = positive("lambda", lambda.unwrap_or(m.theta))?;
+                let lambda = match lambda {
+                    Some(l) => positive("lambda", l)?,
+                    None => positive(DEFAULT_LAMBDA, m.theta)?,
+                };
                 let (k, t, th) = (m.gain, m.tau, m.theta);
                 Ok(Gains::new((2.0 * t + th) / (k * (2.0 * lambda + th)), t + th / 2.0, t * th / (2.0 * t + th))?)
             }

@@ -152,3 +152,54 @@ fn step_data_with_a_non_finite_entry_is_refused_with_its_row() {
     let r = StepResponse::from_samples(&t, &u, &bad_y);
     assert!(matches!(r, Err(TuneError::NonFiniteSample { which: "step data y", index: 1, .. })), "{r:?}");
 }
+
+#[test]
+fn messages_name_the_real_cause() {
+    use pid_tune::relay::{RelayOptions, relay_test};
+    use pid_tune::tuning::{Reduction, Rule};
+    // (s + 1)³⁰: its 30-fold pole comes out of the root finder as a ring of complex roots; the
+    // coefficients say it is one real pole.
+    let den: Vec<f64> = (0..=30).map(|k| (1..=k).fold(1.0, |c: f64, i| c * (31 - i) as f64 / i as f64)).collect();
+    let thirty = TransferFunction::new(&[1.0], &den).unwrap();
+    let r = Reduction::of(&thirty).unwrap();
+    assert_eq!(r.taus.len(), 30);
+    assert!(r.taus.iter().all(|&t| (t - 1.0).abs() < 1e-9) && r.complex.is_none(), "{r:?}");
+    // IMC's and SIMC's default time constant is the model's dead time: without one the error
+    // names the default, not a λ the caller never gave.
+    let lag = TransferFunction::fopdt(1.0, 5.0, 0.0).unwrap();
+    for rule in [Rule::Imc { lambda: None }, Rule::Simc { tau_c: None }] {
+        match rule.gains(&lag) {
+            Err(TuneError::InvalidParameter { name, .. }) => {
+                assert!(name.contains("by default the model's dead time"), "{name}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    assert!(matches!(
+        Rule::Imc { lambda: Some(0.0) }.gains(&lag),
+        Err(TuneError::InvalidParameter { name: "lambda", .. })
+    ));
+    // A relay test with too few samples to show its cycles says so, and no amplitude.
+    let p = DiscretePlant::new(
+        &TransferFunction::fopdt(1.0, 5.0, 1.0).unwrap(),
+        0.1,
+        Discretisation::Zoh,
+        DelayRounding::Exact,
+    )
+    .unwrap();
+    let sat = Saturation::new(-10.0, 10.0).unwrap();
+    for max_samples in [0, 19] {
+        let options = RelayOptions { max_samples, ..RelayOptions::new(1.0, 0.0) };
+        match relay_test(&mut p.clone(), sat, &options) {
+            Err(e @ TuneError::InvalidParameter { name: "relay max_samples", .. }) => {
+                assert!(!e.to_string().contains("amplitude"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    // Numbers print short: no 300 digits, no 20-digit usize::MAX.
+    let e = TuneError::TooLarge { what: "budget", value: usize::MAX as f64, max: MAX_BUDGET };
+    assert_eq!(e.to_string(), "budget = 1.8446744073709552e19 is too large: at most 1000000");
+    let e = TuneError::InvalidParameter { name: "x", value: 1e300, expected: "small" };
+    assert_eq!(e.to_string(), "parameter x = 1e300 is invalid: expected small");
+}

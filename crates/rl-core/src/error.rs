@@ -30,7 +30,7 @@ pub enum RlError {
         got: usize,
     },
     /// A NaN or infinite value where a finite one is required (an action, an observation, a reward).
-    #[error("{context}: non-finite value {value} at index {index}")]
+    #[error("{context}: non-finite value {} at index {index}", short(.value))]
     NonFinite {
         /// Where.
         context: &'static str,
@@ -43,7 +43,7 @@ pub enum RlError {
     #[error("cannot sample from an empty replay buffer")]
     EmptyBuffer,
     /// A configuration value outside its domain.
-    #[error("invalid configuration: {what} = {value} ({expected})")]
+    #[error("invalid configuration: {what} = {} ({expected})", short(.value))]
     InvalidConfig {
         /// Which setting.
         what: &'static str,
@@ -72,4 +72,11 @@ pub(crate) fn check_finite(context: &'static str, values: &[f64]) -> Result<()> 
         None => Ok(()),
         Some(index) => Err(RlError::NonFinite { context, index, value: values[index] }),
     }
+}
+
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
+/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
+/// three hundred digits).
+pub(crate) fn short(v: &f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
 }

@@ -147,7 +147,10 @@ impl PretrainedPolicy {
 
     /// Reads and validates a policy file's text.
     pub fn from_json(text: &str) -> Result<Self> {
-        serde_json::from_str(text).map_err(|e| bad(format!("{e}")))
+        // The representation first, then its validation: a validation error arrives as itself,
+        // not inside serde's message (which would print "bad pretrained policy:" twice).
+        let repr: PolicyRepr = serde_json::from_str(text).map_err(|e| bad(format!("{e}")))?;
+        Self::try_from(repr)
     }
 
     /// The policy embedded in this crate.

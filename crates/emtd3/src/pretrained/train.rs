@@ -291,6 +291,14 @@ impl FamilyTrainer {
         if state.recent.len() > RECENT || state.recent.iter().any(|r| !(r.is_finite() && *r >= 0.0)) {
             return bad("at most 1000 finite recent ratios expected");
         }
+        // The agent, the trainer and the buffer count the same interactions.
+        if state.agent.counters.interactions != state.interactions {
+            return bad("the agent's interaction count differs from the trainer's");
+        }
+        let held = (state.interactions).min(state.buffer.capacity() as u64);
+        if state.buffer.len() as u64 != held {
+            return bad("the replay buffer holds a different number of transitions than the interactions so far leave");
+        }
         let od = state.config.env.features.observation_dim();
         if state.buffer.observation_dim() != od || state.buffer.action_dim() != 3 {
             return bad("the replay buffer's widths do not match the features");
