@@ -361,17 +361,9 @@ impl Emtd3Config {
         Ok(())
     }
 
-    /// Additionally checks the run's length: EMTD3's warm-up must end within it, and a minibatch
-    /// must not be larger than the run (it would draw the same transitions over and over).
+    /// Additionally checks the run's length: EMTD3's warm-up must end within it.
     pub fn validate_for(&self, interactions: u64) -> Result<()> {
         self.validate()?;
-        if self.batch_size as u64 > interactions {
-            return Err(Emtd3Error::InvalidConfig {
-                what: "batch_size",
-                value: self.batch_size as f64,
-                expected: "at most the run's interactions (a larger minibatch repeats the same transitions)",
-            });
-        }
         if let Algorithm::Emtd3 { warmup, .. } = self.algorithm
             && warmup >= interactions
         {

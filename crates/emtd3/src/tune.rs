@@ -116,6 +116,15 @@ pub fn tune_with_progress<P: Plant + Clone>(
         return Err(Emtd3Error::InvalidConfig { what: "interactions", value: 0.0, expected: ">= 1" });
     }
     config.agent.validate_for(config.interactions)?;
+    // The agent updates from its first interaction on, drawing with replacement: a minibatch
+    // larger than the whole run draws the same few transitions over and over.
+    if config.agent.batch_size as u64 > config.interactions {
+        return Err(Emtd3Error::InvalidConfig {
+            what: "batch_size",
+            value: config.agent.batch_size as f64,
+            expected: "at most the run's interactions (a larger minibatch repeats the same transitions)",
+        });
+    }
     let mut env = PidTuningEnv::new(plant_loop.clone(), *gain_box, config.env)?;
     let mut eval_env =
         PidTuningEnv::new(plant_loop.clone(), *gain_box, PidEnvConfig { runs_per_episode: 1, ..config.env })?;

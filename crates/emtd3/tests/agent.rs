@@ -270,19 +270,25 @@ fn bad_configurations_are_errors() {
     );
     assert!(matches!(c().validate_for(70), Err(Emtd3Error::InvalidConfig { what: "warmup", .. })));
     assert!(c().validate_for(71).is_ok());
-    assert!(c().with_algorithm(Algorithm::Td3).validate_for(40).is_ok());
+    assert!(c().with_algorithm(Algorithm::Td3).validate_for(10).is_ok());
     // Configurations that cannot train: each refused with the setting named.
     let what = |r: emtd3::Result<()>| match r {
         Err(Emtd3Error::InvalidConfig { what, .. }) => what,
         other => panic!("{other:?}"),
     };
-    assert_eq!(what(c().with_algorithm(Algorithm::Td3).validate_for(39)), "batch_size");
     assert_eq!(what(Emtd3Config { buffer_size: 1, ..c() }.validate()), "buffer_size");
     assert_eq!(what(Emtd3Config { hidden: vec![], ..c() }.validate()), "hidden layers");
     assert_eq!(what(Emtd3Config { log_std_bounds: (-1e300, 2.0), ..c() }.validate()), "log_std_bounds low");
     assert_eq!(what(Emtd3Config { log_std_bounds: (-20.0, 1e300), ..c() }.validate()), "log_std_bounds high");
     assert_eq!(what(c().with_algorithm(Algorithm::Emtd3 { warmup: 0, handoff: HandOff::Fresh }).validate()), "warmup");
     let lp = pid_plant::paper::closed_loop().unwrap();
+    // A minibatch larger than the whole run (TD3's batch of 40 in 30 interactions).
+    let tiny =
+        TuneConfig { interactions: 30, agent: c().with_algorithm(Algorithm::Td3), ..TuneConfig::table_ii_case_i() };
+    assert!(matches!(
+        tune(&lp, &pid_plant::paper::case_i_box(), &tiny, 0),
+        Err(Emtd3Error::InvalidConfig { what: "batch_size", .. })
+    ));
     let short = TuneConfig { interactions: 50, ..TuneConfig::table_ii_case_i() };
     assert!(matches!(
         tune(&lp, &pid_plant::paper::case_i_box(), &short, 0),

@@ -96,7 +96,7 @@ fn a_loop_that_cannot_be_closed_or_scored_is_refused_with_its_cause() {
     .unwrap();
     assert!(matches!(
         PidTuningEnv::new(lp, paper::case_i_box(), PidEnvConfig::default()),
-        Err(Emtd3Error::InvalidConfig { what: "reward_scale (zero-control ISE)", .. })
+        Err(Emtd3Error::InvalidConfig { what: "the loop's ISE without control", .. })
     ));
     // NaN gains in an evaluation are the box's error, not silently floored.
     let mut env =

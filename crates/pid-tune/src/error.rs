@@ -45,6 +45,21 @@ pub enum TuneError {
         /// The documented limit.
         max: usize,
     },
+    /// A bump test from which no model is identified: its best fit explains less than half of
+    /// the response's variance (a flat record, a step too small for the noise, or noise alone).
+    #[error(
+        "the bump test identified no model: the best fit ({model}) explains R² = {} of the response's variance, \
+         below {min} (a flat record, or noise as large as the response): record a larger bump or a longer test",
+        short(.r_squared)
+    )]
+    NotIdentified {
+        /// The best fit's model class.
+        model: &'static str,
+        /// Its coefficient of determination.
+        r_squared: f64,
+        /// The least accepted ([`crate::identify::MIN_R_SQUARED`]).
+        min: f64,
+    },
     /// A recorded sample (of a bump test) that is NaN or infinite.
     #[error("{which} sample {index} is not finite: {}", short(.value))]
     NonFiniteSample {

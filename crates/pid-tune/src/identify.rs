@@ -448,7 +448,22 @@ pub fn fit_integrating(resp: &StepResponse) -> Result<Fit> {
 pub fn identify(resp: &StepResponse) -> Result<Vec<Fit>> {
     let fopdt = fit_fopdt(resp)?;
     let Model::Fopdt(f) = fopdt.model else { unreachable!("fit_fopdt returns a FOPDT") };
-    Ok(rank_fits(fopdt, fit_sopdt_from(resp, f)?, fit_integrating(resp)?))
+    identified(rank_fits(fopdt, fit_sopdt_from(resp, f)?, fit_integrating(resp)?))
+}
+
+/// The least coefficient of determination of the best fit for [`identify`] to call a bump test
+/// identified: a model that explains less than half of a response's variance is no model of it
+/// (a bump test with noise of a tenth of its change has `R²` near 0.99).
+pub const MIN_R_SQUARED: f64 = 0.5;
+
+/// `fits` (best first) if the best one is a model: [`TuneError::NotIdentified`] otherwise.
+pub(crate) fn identified(fits: Vec<Fit>) -> Result<Vec<Fit>> {
+    match fits.first() {
+        Some(best) if best.r_squared.is_nan() || best.r_squared < MIN_R_SQUARED => {
+            Err(TuneError::NotIdentified { model: best.model.name(), r_squared: best.r_squared, min: MIN_R_SQUARED })
+        }
+        _ => Ok(fits),
+    }
 }
 
 /// The FOPDT, SOPDT and integrating fits of one record, best first by [`identify`]'s rule.

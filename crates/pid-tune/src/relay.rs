@@ -691,7 +691,7 @@ fn fit_record(rec: &Record, wu: f64) -> Result<Vec<Fit>> {
     let (theta3, tau3) = (ix[0], ix[1].exp());
     let gain3 = rec.fit_gain(|t| shape_integrating(t - theta3, tau3), &mut buf).0;
     let integrating = fit_summary(&rec.y, Model::Integrating(Ipdt { gain: gain3, tau: tau3, theta: theta3 }), i_sse);
-    Ok(rank_fits(fopdt, sopdt, integrating))
+    crate::identify::identified(rank_fits(fopdt, sopdt, integrating))
 }
 
 #[cfg(test)]

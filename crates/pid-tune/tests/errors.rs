@@ -203,3 +203,40 @@ fn messages_name_the_real_cause() {
     let e = TuneError::InvalidParameter { name: "x", value: 1e300, expected: "small" };
     assert_eq!(e.to_string(), "parameter x = 1e300 is invalid: expected small");
 }
+
+#[test]
+fn a_bump_test_that_shows_no_response_identifies_no_model() {
+    use pid_tune::identify::{MIN_R_SQUARED, StepResponse, identify};
+    // Flat, and noise alone (a fixed linear congruential sequence): no model, said so.
+    let flat = StepResponse::new(0.5, 1.0, vec![2.0; 200]).unwrap();
+    let mut state = 12345u64;
+    let noise: Vec<f64> = (0..400)
+        .map(|_| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        })
+        .collect();
+    for resp in [flat, StepResponse::new(0.5, 1.0, noise).unwrap()] {
+        match identify(&resp) {
+            Err(e @ TuneError::NotIdentified { r_squared, min, .. }) => {
+                assert!(r_squared < MIN_R_SQUARED && min == MIN_R_SQUARED);
+                assert!(e.to_string().contains("identified no model"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    // A response under noise of a tenth of its change is still identified.
+    let p = DiscretePlant::new(
+        &TransferFunction::fopdt(2.0, 5.0, 1.0).unwrap(),
+        0.5,
+        Discretisation::Zoh,
+        DelayRounding::Exact,
+    )
+    .unwrap();
+    let mut y = p.simulate(&[1.0; 200]);
+    for (k, v) in y.iter_mut().enumerate() {
+        *v += 0.2 * ((k * 7919 % 101) as f64 / 100.0 - 0.5);
+    }
+    let fits = identify(&StepResponse::new(0.5, 1.0, y).unwrap()).unwrap();
+    assert!(fits[0].r_squared > 0.95, "{}", fits[0].r_squared);
+}

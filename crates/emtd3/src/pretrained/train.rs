@@ -34,13 +34,13 @@ pub struct FamilyTrainingConfig {
 
 impl FamilyTrainingConfig {
     /// One run per episode (`γ = 0`: the proposal from the bump test alone): EMTD3 with a
-    /// warm-up of a tenth of the interactions, learned temperature, hidden layers 128 × 128,
+    /// warm-up of a tenth of the interactions (at least one), learned temperature, hidden layers 128 × 128,
     /// batches of 128, a replay buffer of `interactions` (at least 128, at most 200 000),
     /// learning rates 10⁻³, the Polyak-averaged actor answering. A run of fewer than 128
     /// interactions never fills a batch, so it never updates (a smoke test, not a training).
     pub fn one_run(interactions: u64) -> Self {
         let agent = Emtd3Config {
-            algorithm: Algorithm::Emtd3 { warmup: interactions / 10, handoff: HandOff::InheritMean },
+            algorithm: Algorithm::Emtd3 { warmup: (interactions / 10).max(1), handoff: HandOff::InheritMean },
             actor_lr: rl_core::Schedule::Constant(1e-3),
             critic_lr: 1e-3,
             batch_size: 128,
