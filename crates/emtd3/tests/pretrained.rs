@@ -222,6 +222,7 @@ fn a_policy_file_is_validated_before_it_runs() {
         ("an unknown field", edit(&|w| w["extra"] = 1.into())),
         ("the input width", edit(&|w| w["env"]["features"]["bump_points"] = 12.into())),
         ("a non-finite weight", edit(&|w| w["network"]["params"][0] = serde_json::Value::Null)),
+        ("an absurd weight", edit(&|w| w["network"]["params"][3] = 1e300.into())),
         ("a bad range", edit(&|w| w["env"]["features"]["kp"][0] = (-1.0).into())),
     ] {
         assert!(matches!(result, Err(Emtd3Error::BadPolicy(_))), "{what}: {result:?}");

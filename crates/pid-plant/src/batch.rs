@@ -684,7 +684,7 @@ mod tests {
             .chain([Gains::new(1.0, f64::INFINITY, 0.0).unwrap(), Gains::new(0.0, 1.0, 0.0).unwrap()])
             // Kd/Δt overflows to ∞: the derivative term is ±∞ or NaN from the first sample, and
             // without a filter the scalar loop's `0 · D_{n−1}` is then NaN, not a zero.
-            .chain([Gains::new(1.0, 4.0, 1e308).unwrap()])
+            .chain([Gains::unchecked(1.0, 4.0, 1e308)])
             .collect()
     }
 
@@ -773,7 +773,7 @@ mod tests {
         // the last two triples have a Kd whose `Kd/Δt · Δe` can overflow, so they run the
         // derivative's full recurrence (`0 · ∞` is NaN), which the other batches skip.
         let mut gains: Vec<Gains> = (0..40).map(|k| Gains::new(2.5 * k as f64, 4.0, 1.0).unwrap()).collect();
-        gains.extend([Gains::new(1e-3, 4.0, 1e303).unwrap(), Gains::new(1e300, 1.0, 1.0).unwrap()]);
+        gains.extend([Gains::unchecked(1e-3, 4.0, 1e303), Gains::unchecked(1e300, 1.0, 1.0)]);
         let mut out = vec![0.0; gains.len()];
         lp.ise_batch(&gains, f64::INFINITY, &mut out).unwrap();
         let each = batch_on_units(&lp, &gains, f64::INFINITY);
@@ -797,7 +797,7 @@ mod tests {
         assert!(last_only(plant.c()), "{:?}", plant.c());
         let gains: Vec<Gains> = [1e-3, 0.5, 3.0, 1e150, 1e299]
             .iter()
-            .flat_map(|&kp| [Gains::new(kp, 2.0, 0.0).unwrap(), Gains::new(kp, 1e-3, 1.0).unwrap()])
+            .flat_map(|&kp| [Gains::unchecked(kp, 2.0, 0.0), Gains::unchecked(kp, 1e-3, 1.0)])
             .collect();
         let (mut finite, mut infinite, mut absurd) = (0, 0, false);
         for horizon in 1..=90 {

@@ -129,6 +129,17 @@ impl DiscretePlant {
     /// Discretises `tf` at sampling interval `dt` with the chosen method and delay rounding.
     pub fn new(tf: &TransferFunction, dt: f64, method: Discretisation, rounding: DelayRounding) -> Result<Self> {
         let dt = check_dt(dt)?;
+        // The fastest pole against the sampling: beyond 10¹² per sample e^{AΔt} of an unstable
+        // pole overflows and that of a stable one is all rounding.
+        let fastest = tf.poles().iter().map(|&(re, im)| re.hypot(im)).fold(0.0f64, f64::max);
+        if fastest * dt > 1e12 {
+            return Err(PlantError::InvalidParameter {
+                name: "dt × the plant's fastest pole",
+                value: fastest * dt,
+                expected: "at most 1e12: a sampling that slow, against the plant's fastest mode, leaves nothing of it to \
+                           represent (sample faster, or drop the fast mode from the model)",
+            });
+        }
         let delay = delay_samples(tf.dead_time(), dt, rounding)?;
         let ss = tf.state_space();
         let (ad, bd, cd, dd) = match method {

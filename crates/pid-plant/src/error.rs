@@ -60,8 +60,11 @@ pub enum PlantError {
         /// `dead_time / dt`.
         samples: f64,
     },
-    /// The sampling interval was not a positive finite number.
-    #[error("sampling interval must be finite and > 0, got {}", short(.value))]
+    /// The sampling interval was not a number of seconds within [`crate::SAMPLING_RANGE`].
+    #[error(
+        "sampling interval must be a number of seconds from 1e-12 to 1e12 (a picosecond to 30 000 years), got {}",
+        short(.value)
+    )]
     InvalidSamplingInterval {
         /// The value found.
         value: f64,
@@ -91,8 +94,9 @@ pub enum PlantError {
     /// A simulation horizon of zero samples.
     #[error("the horizon K must be at least one sample")]
     ZeroHorizon,
-    /// A gain box with a negative or non-finite bound, or a lower bound above the upper bound.
-    #[error("gain box dimension {dim} needs finite 0 <= lo <= hi, got [{lo}, {hi}]")]
+    /// A gain box with a negative or non-finite bound, a lower bound above the upper bound, or
+    /// an upper bound past [`crate::MAX_GAIN`].
+    #[error("gain box dimension {dim} needs 0 <= lo <= hi <= 1e12 (MAX_GAIN), got [{}, {}]", short(.lo), short(.hi))]
     InvalidGainBox {
         /// Dimension index (0 = kp, 1 = ti, 2 = td).
         dim: usize,
@@ -153,8 +157,17 @@ pub enum PlantError {
 /// Shorthand for `Result<T, PlantError>`.
 pub type Result<T> = core::result::Result<T, PlantError>;
 
+/// The sampling intervals a loop may have, seconds: a picosecond to about 30 000 years. Beyond
+/// either end no digital controller samples, and a plant's matrices at `Δt` (`e^{AΔt}`, a
+/// dead time of `θ/Δt` samples) stop meaning anything in `f64`.
+pub const SAMPLING_RANGE: (f64, f64) = (1e-12, 1e12);
+
 pub(crate) fn check_dt(dt: f64) -> Result<f64> {
-    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }) }
+    if (SAMPLING_RANGE.0..=SAMPLING_RANGE.1).contains(&dt) {
+        Ok(dt)
+    } else {
+        Err(PlantError::InvalidSamplingInterval { value: dt })
+    }
 }
 
 /// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other

@@ -63,7 +63,9 @@ impl From<GainBox> for GainBoxRepr {
 }
 
 impl GainBox {
-    /// A box with finite `0 ≤ low[i] ≤ high[i]` (gains are non-negative: a direct-acting loop)
+    /// A box with `0 ≤ low[i] ≤ high[i] ≤` [`crate::MAX_GAIN`] whose every point is a
+    /// controller (its largest `Kp τD` and `Kp/τI` within `MAX_GAIN` too; gains are non-negative:
+    /// a direct-acting loop)
     /// and the τI floor [`DEFAULT_TI_FLOOR`], or a hundredth of the `τI` maximum where that is
     /// lower (a box whose `τI` maximum is below 1 s, for a fast plant, keeps its points' `τI` in
     /// the box).
@@ -79,7 +81,7 @@ impl GainBox {
     pub fn new(low: [f64; 3], high: [f64; 3]) -> Result<Self> {
         let (lo, hi) = (low, high);
         for dim in 0..3 {
-            if !(lo[dim].is_finite() && hi[dim].is_finite() && 0.0 <= lo[dim] && lo[dim] <= hi[dim]) {
+            if !(lo[dim].is_finite() && hi[dim] <= crate::MAX_GAIN && 0.0 <= lo[dim] && lo[dim] <= hi[dim]) {
                 return Err(PlantError::InvalidGainBox { dim, lo: lo[dim], hi: hi[dim] });
             }
         }
@@ -88,15 +90,15 @@ impl GainBox {
     }
 
     /// Every point of the box must be a controller: its largest derived gains, `Kp_max τD_max`
-    /// and `Kp_max / max(τI_min, floor)`, finite.
+    /// and `Kp_max / max(τI_min, floor)`, at most [`crate::MAX_GAIN`].
     fn checked(self) -> Result<Self> {
         let kd = self.hi[0] * self.hi[2];
         let ki = self.hi[0] / self.lo[1].max(self.ti_floor);
-        if !kd.is_finite() || !ki.is_finite() {
+        if !(kd <= crate::MAX_GAIN && ki <= crate::MAX_GAIN) {
             return Err(PlantError::InvalidParameter {
                 name: "gain box",
-                value: if kd.is_finite() { ki } else { kd },
-                expected: "a box whose largest Kp*τD and Kp/τI are finite",
+                value: if kd <= crate::MAX_GAIN { ki } else { kd },
+                expected: "a box whose largest Kp*τD and Kp/τI are at most MAX_GAIN (1e12)",
             });
         }
         Ok(self)

@@ -79,10 +79,14 @@ fn non_negative(name: &'static str, value: f64) -> Result<f64> {
     if value.is_finite() && value >= 0.0 { Ok(value) } else { Err(PlantError::InvalidGain { name, value }) }
 }
 
+/// The largest `Kp`, `Ki = Kp/τI` (1/s), `Kd = Kp τD` (s) and `τD` (s) a [`Gains`] may have: 10¹²
+/// in its units, where the loop's divergence bound ([`crate::DIVERGENCE_BOUND`]) also lies.
+pub const MAX_GAIN: f64 = 1e12;
+
 impl Gains {
     /// Validated ideal-form gains: finite `Kp ≥ 0`, `τI > 0` (it divides; `+∞` for no integral
     /// action), finite `τD ≥ 0`, and finite derived gains `Kp/τI`, `Kp τD` (a τI of `1e-320`
-    /// would make `Ki` infinite).
+    /// would make `Ki` infinite); each of `Kp`, `Ki`, `Kd`, `τD` at most [`MAX_GAIN`].
     pub fn new(kp: f64, ti: f64, td: f64) -> Result<Self> {
         non_negative("kp", kp)?;
         non_negative("td", td)?;
@@ -92,7 +96,24 @@ impl Gains {
         let g = Self { kp, ti, td };
         non_negative("ki = kp/ti", g.ki())?;
         non_negative("kd = kp*td", g.kd())?;
+        for (name, v) in [("kp", kp), ("td", td), ("ki = kp/ti", g.ki()), ("kd = kp*td", g.kd())] {
+            if v > MAX_GAIN {
+                return Err(PlantError::InvalidParameter {
+                    name,
+                    value: v,
+                    expected: "at most pid_plant::MAX_GAIN = 1e12 in its units: beyond it a controller only switches \
+                               between its limits, and its terms overflow",
+                });
+            }
+        }
         Ok(g)
+    }
+
+    /// Gains past [`MAX_GAIN`], for the batch's tests of overflowing arithmetic (which no
+    /// validated gains reach, and which the kernels still must match the scalar loop on).
+    #[cfg(test)]
+    pub(crate) fn unchecked(kp: f64, ti: f64, td: f64) -> Self {
+        Self { kp, ti, td }
     }
 
     /// From the parallel form `Kp e + Ki ∫e dt + Kd de/dt` (`Ki` in 1/s, `Kd` in s):

@@ -76,14 +76,14 @@ mod tf;
 pub use closed_loop::{ClosedLoop, DIVERGENCE_BOUND, Disturbance, DisturbanceInput, MAX_HORIZON, Profile, Trajectory};
 pub use dead_time::DeadTime;
 pub use discrete::{DelayRounding, DiscretePlant, Discretisation, MAX_DELAY_SAMPLES};
-pub use error::{PlantError, Result};
+pub use error::{PlantError, Result, SAMPLING_RANGE};
 pub use expm::expm;
 pub use frequency::{
     DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, PeakBounds,
     closed_loop_poles,
 };
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
-pub use gains::Gains;
+pub use gains::{Gains, MAX_GAIN};
 pub use metrics::Metrics;
 pub use pid::{AntiWindup, DerivativeFilter, DerivativeOn, IntegralSum, Pid, PidOptions};
 pub use plant::{Feedback, MeasurementNoise, Plant};

@@ -90,11 +90,13 @@ fn loop_and_box_errors() {
         GainBox::new([0.0, 0.0, f64::NAN], [1.0, 1.0, 1.0]),
         Err(PlantError::InvalidGainBox { dim: 2, .. })
     ));
-    // A box whose corner is not a controller (Kp·τD overflows), or with negative gains.
+    // A box whose corner is not a controller (Kp·τD past MAX_GAIN), a bound past it, or
+    // negative gains.
     assert!(matches!(
-        GainBox::new([0.0; 3], [1e300, 1.0, 1e300]),
+        GainBox::new([0.0; 3], [1e7, 1.0, 1e6]),
         Err(PlantError::InvalidParameter { name: "gain box", .. })
     ));
+    assert!(matches!(GainBox::new([0.0; 3], [1e300, 1.0, 1.0]), Err(PlantError::InvalidGainBox { dim: 0, .. })));
     assert!(matches!(GainBox::new([-1.0, 0.0, 0.0], [1.0; 3]), Err(PlantError::InvalidGainBox { dim: 0, .. })));
     assert!(matches!(
         paper::case_i_box().with_ti_floor(0.0),
@@ -272,7 +274,10 @@ fn messages_name_the_real_cause_and_print_numbers_short() {
         "{m}"
     );
     for (e, want) in [
-        (PlantError::InvalidSamplingInterval { value: -1e300 }, "sampling interval must be finite and > 0, got -1e300"),
+        (
+            PlantError::InvalidSamplingInterval { value: -1e300 },
+            "sampling interval must be a number of seconds from 1e-12 to 1e12 (a picosecond to 30 000 years), got -1e300",
+        ),
         (PlantError::InvalidDeadTime { value: f64::NAN }, "dead time must be finite and >= 0, got NaN"),
         (
             PlantError::InvalidSaturation { min: 1e300, max: 0.5 },
@@ -285,4 +290,40 @@ fn messages_name_the_real_cause_and_print_numbers_short() {
     ] {
         assert_eq!(e.to_string(), want);
     }
+}
+
+#[test]
+fn absurd_scales_are_refused_with_their_range() {
+    let lag = TransferFunction::fopdt(1.0, 1.0, 0.0).unwrap();
+    for dt in [1e-300, 1e-13, 1e13, 1e300] {
+        assert!(
+            matches!(
+                DiscretePlant::new(&lag, dt, Discretisation::Zoh, DelayRounding::Exact),
+                Err(PlantError::InvalidSamplingInterval { .. })
+            ),
+            "{dt}"
+        );
+        assert!(matches!(
+            DiscretePlant::new(&lag, dt, Discretisation::Tustin, DelayRounding::Exact),
+            Err(PlantError::InvalidSamplingInterval { .. })
+        ));
+    }
+    assert!(DiscretePlant::new(&lag, 1e-12, Discretisation::Zoh, DelayRounding::Exact).is_ok());
+    // Sampled 10¹³ times slower than its time constant: nothing of the plant's motion is left.
+    let fast = TransferFunction::fopdt(1.0, 1e-3, 0.0).unwrap();
+    assert!(matches!(
+        DiscretePlant::new(&fast, 1e10, Discretisation::Zoh, DelayRounding::Exact),
+        Err(PlantError::InvalidParameter { name: "dt × the plant's fastest pole", .. })
+    ));
+    assert!(DiscretePlant::new(&fast, 1e8, Discretisation::Zoh, DelayRounding::Exact).is_ok());
+    // Gains past MAX_GAIN in their units.
+    for (g, name) in [
+        (Gains::new(1e300, 1.0, 0.0), "kp"),
+        (Gains::new(1.0, 1.0, 1e308), "td"),
+        (Gains::new(1e7, 1e-6, 0.0), "ki = kp/ti"),
+        (Gains::new(1e7, 1.0, 1e6), "kd = kp*td"),
+    ] {
+        assert!(matches!(g, Err(PlantError::InvalidParameter { name: n, .. }) if n == name), "{name}: {g:?}");
+    }
+    assert!(Gains::new(MAX_GAIN, f64::INFINITY, 0.0).is_ok());
 }

@@ -120,7 +120,8 @@ pub type Result<T> = core::result::Result<T, TuneError>;
 
 /// A sampling interval a loop would accept, or the plant crate's own error for it.
 pub(crate) fn check_dt(dt: f64) -> Result<f64> {
-    if dt.is_finite() && dt > 0.0 { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }.into()) }
+    let (lo, hi) = pid_plant::SAMPLING_RANGE;
+    if (lo..=hi).contains(&dt) { Ok(dt) } else { Err(PlantError::InvalidSamplingInterval { value: dt }.into()) }
 }
 
 /// The least violation of [`TuneError::SpecInfeasible`] in words.

@@ -39,6 +39,6 @@ pub use env::{
     Effort, FamilyEnv, FamilyEnvConfig, FamilyInfo, MAX_EFFORT_POINTS, NormalisedOptimum, normalised_optimum,
 };
 pub use features::{Features, MAX_POINTS};
-pub use policy::{ENVELOPE_MEMBERS, PretrainedPolicy, TrainingRecord};
+pub use policy::{ENVELOPE_MEMBERS, MAX_WEIGHT, PretrainedPolicy, TrainingRecord};
 pub use train::{FamilyProgress, FamilyTrainer, FamilyTrainerState, FamilyTrainingConfig, episode_seed};
 pub use tune::{OutsideFamily, PretrainedOptions, PretrainedTune, REST_SAMPLES, tune};

@@ -58,6 +58,9 @@ pub struct PretrainedPolicy {
     envelope: std::sync::OnceLock<Vec<[f64; 2]>>,
 }
 
+/// The largest magnitude a weight of a policy file may have.
+pub const MAX_WEIGHT: f64 = 1e4;
+
 /// Family members behind [`PretrainedPolicy::training_envelope`].
 pub const ENVELOPE_MEMBERS: usize = 2000;
 
@@ -110,6 +113,13 @@ impl PretrainedPolicy {
         env.validate().map_err(|e| bad(format!("environment: {e}")))?;
         let net = Mlp::from_state(network.clone()).map_err(|e| bad(format!("network: {e}")))?;
         net.check_finite().map_err(|e| bad(format!("network: {e}")))?;
+        // A trained actor's weights are of order one (the shipped one's largest is 8.1): one
+        // beyond MAX_WEIGHT saturates every unit it feeds for any input the features give.
+        if let Some((i, w)) = network.params.iter().enumerate().find(|(_, w)| w.abs() > MAX_WEIGHT) {
+            return Err(bad(format!(
+                "network: weight {i} is {w:e}, beyond {MAX_WEIGHT:e} (no trained policy has such weights: a corrupted file?)"
+            )));
+        }
         let od = env.features.observation_dim();
         if net.input_dim() != od || net.output_dim() != 3 {
             return Err(bad(format!(
