@@ -579,6 +579,9 @@ fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure> {
             format!("not a whole number of --dt {} s samples; give a multiple of --dt", num(dt)),
         ),
         PlantError::TooLarge { .. } => fail("--delay", num(a.delay.unwrap_or(0.0)), e),
+        e @ (PlantError::InvalidParameter { name: "model order", .. } | PlantError::InvalidSamplingInterval { .. }) => {
+            fail(p.source.0, &p.source.1, format!("at Δt = {} s: {e}", num(dt)))
+        }
         e => fail(p.source.0, &p.source.1, format!("at Δt = {} s: {e} (a smaller --dt may do)", num(dt))),
     })?;
     let setpoint = a.setpoint.unwrap_or(1.0);
@@ -1288,6 +1291,14 @@ fn tune(
                             budget,
                             format!(
                                 "EMTD3 hands off to TD3 after a warm-up of {warmup} runs: give --budget above {warmup}"
+                            ),
+                        ),
+                        emtd3::Emtd3Error::InvalidConfig { what: "batch_size", .. } => fail(
+                            "--budget",
+                            budget,
+                            format!(
+                                "the agent learns from minibatches of {} runs: give --budget {} or more",
+                                cfg.agent.batch_size, cfg.agent.batch_size
                             ),
                         ),
                         e => fail("--method/--budget", format!("{} {budget}", cfg.agent.algorithm.name()), e),

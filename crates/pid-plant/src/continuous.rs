@@ -107,6 +107,9 @@ impl LoopSource for Continuous<'_> {
     fn closing_arg(&self) -> Option<f64> {
         Some(self.closing)
     }
+    fn low_extension(&self) -> Vec<f64> {
+        Vec::new() // the grid starts three decades below the loop's slowest time scale
+    }
     fn beyond(&self) -> ([f64; 3], bool) {
         self.beyond
     }

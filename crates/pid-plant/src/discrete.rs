@@ -147,14 +147,33 @@ impl DiscretePlant {
             Discretisation::Tustin => tustin(&ss, dt)?,
         };
         let n = ss.order();
-        Self::from_matrices(
+        let plant = Self::from_matrices(
             (0..n * n).map(|k| ad[(k / n.max(1), k % n.max(1))]).collect(),
             (0..n).map(|i| bd[(i, 0)]).collect(),
             (0..n).map(|j| cd[(0, j)]).collect(),
             dd,
             delay,
             dt,
-        )
+        )?;
+        // Both discretisations keep the steady-state gain exactly (s = 0 is z = 1): a sampled
+        // model that does not has lost its accuracy, in the companion realisation of a
+        // high-order polynomial ((s + 1)⁶⁰'s coefficients span 17 decades) or at a sampling far
+        // slower than its modes, and would simulate something else, silently.
+        if let Some(k) = tf.dc_gain().filter(|k| k.is_finite() && *k != 0.0) {
+            let kd = crate::frequency::steady_state_gain(&plant);
+            // 10⁻³: a sampling fine against the plant's poles leaves `I − A` with few digits
+            // (at Δt = 10⁻¹² τ about four), where a broken realisation is wrong in the first.
+            if !((kd - k).abs() <= 1e-3 * k.abs()) {
+                return Err(PlantError::InvalidParameter {
+                    name: "model order",
+                    value: n as f64,
+                    expected: "a model whose sampled state-space realisation keeps its steady-state gain (to 1e-3): \
+                               this polynomial's coefficients span too many decades for f64; give a lower-order model \
+                               (a SOPDT, say) or its factors' time constants",
+                });
+            }
+        }
+        Ok(plant)
     }
 
     /// Builds a plant directly from discrete matrices (`a` row-major `n × n`, `b`, `c` of length `n`).

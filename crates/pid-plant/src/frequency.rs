@@ -213,6 +213,9 @@ pub struct FrequencyResponse {
     /// Plant poles on the unit circle elsewhere: the grid passes through them and the
     /// closed-loop poles are computed instead of counting encirclements.
     on_circle: bool,
+    /// The slowest rate `|ln z|/Δt` of the plant's poles other than at `z = 1`, rad/s (`+∞`
+    /// without any).
+    slowest: f64,
 }
 
 impl FrequencyResponse {
@@ -248,13 +251,19 @@ impl FrequencyResponse {
         let zinv: Vec<Complex64> = omega.iter().map(|&w| Complex64::from_polar(1.0, -w * dt)).collect();
         let integ = zinv.iter().map(|&z| (Complex64::new(1.0, 0.0) - z).inv()).collect();
         let (mut unstable_poles, mut integrators, mut on_circle) = (0, 0, false);
+        let mut slowest = f64::INFINITY;
         if plant.order() > 0 {
             let poles = plant.a_matrix().eigenvalues().map_err(|_| PlantError::Singular { context: "plant poles" })?;
             for p in poles {
                 let (r, one) = (p.norm(), (p - Complex64::new(1.0, 0.0)).norm());
                 if one < 1e-9 {
                     integrators += 1;
-                } else if r > 1.0 + 1e-12 {
+                    continue;
+                }
+                if r > 0.0 {
+                    slowest = slowest.min(p.ln().norm() / dt);
+                }
+                if r > 1.0 + 1e-12 {
                     unstable_poles += 1;
                 } else if r > 1.0 - 1e-12 {
                     on_circle = true;
@@ -271,6 +280,7 @@ impl FrequencyResponse {
             unstable_poles,
             integrators,
             on_circle,
+            slowest,
         };
         fr.response = fr.omega.iter().map(|&w| fr.plant_at(w)).collect();
         fr.split = Split::of(&fr.zinv, &fr.integ, &fr.response);
@@ -440,6 +450,10 @@ pub(crate) trait LoopSource {
     /// Whether the grid ends at the Nyquist frequency `π/Δt` (`z = −1`, itself a phase crossover
     /// when `L` is real and negative there).
     fn ends_at_nyquist(&self) -> bool;
+    /// Frequencies below the grid's first, ascending, that the loop's slowest dynamics (a slow
+    /// plant pole, a long integral time) need for the Nyquist count to start on its asymptote
+    /// and for the peaks there; empty where the grid reaches low enough.
+    fn low_extension(&self) -> Vec<f64>;
     /// The argument of `1 + L` where the contour closes beyond the grid's last frequency, if it
     /// does not end on the real axis: the winding from the last grid point on is the principal
     /// difference (`|L|` has rolled off, or keeps a constant modulus below 1, past the grid).
@@ -491,6 +505,19 @@ impl LoopSource for Discrete<'_> {
     fn closing_arg(&self) -> Option<f64> {
         None // z = −1, where L is real: the two halves of the circle meet there
     }
+    fn low_extension(&self) -> Vec<f64> {
+        // Two decades below the slowest of the plant's poles and the integral's corner
+        // (|Ki'/(1 − z⁻¹)| = Kp near ω Ki'/(Kp Δt)), at the grid's own spacing.
+        let (omega, dt) = (&self.fr.omega, self.fr.dt());
+        let corner = if self.c.ki != 0.0 && self.c.kp > 0.0 { self.c.ki / (self.c.kp * dt) } else { f64::INFINITY };
+        let need = 1e-2 * self.fr.slowest.min(corner);
+        let (first, ratio) = (omega[0], omega[1] / omega[0]);
+        if !(need < first && need > 0.0 && ratio > 1.0) {
+            return Vec::new();
+        }
+        let count = ((first / need).ln() / ratio.ln()).ceil().min(MAX_LOW_EXTENSION as f64) as usize;
+        (1..=count).rev().map(|k| first / ratio.powi(k as i32)).collect()
+    }
     fn beyond(&self) -> ([f64; 3], bool) {
         ([0.0; 3], false)
     }
@@ -500,8 +527,17 @@ impl LoopSource for Discrete<'_> {
 pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
     let refine = what.crossings;
     let one = Complex64::new(1.0, 0.0);
-    let omega = src.omega();
-    let n = omega.len();
+    // The grid, led by the frequencies below it that the loop's slowest dynamics need.
+    let low = src.low_extension();
+    let ext: Vec<(Complex64, Complex64)> = low.iter().map(|&w| src.exact(w)).collect();
+    let joined: Vec<f64>;
+    let omega: &[f64] = if low.is_empty() {
+        src.omega()
+    } else {
+        joined = low.iter().chain(src.omega()).copied().collect();
+        &joined
+    };
+    let (e, n) = (low.len(), omega.len());
     let (kp, has_integral, has_feedback) = src.feedback();
     let (integrators, unstable_poles) = src.poles();
     // Poles of L at z = 1 (s = 0): the plant's integrators and the controller's integral.
@@ -522,7 +558,7 @@ pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
     let s_target = core::f64::consts::FRAC_1_SQRT_2;
     let mut s_started_below = false;
     for k in 0..n {
-        let (ck, l) = src.grid(k);
+        let (ck, l) = if k < e { ext[k] } else { src.grid(k - e) };
         let f = one + l;
         let (f_norm, l_norm, arg) = (norm(f), norm(l), f.arg());
         let (s, t, cs) = (1.0 / f_norm, l_norm / f_norm, norm(ck) / f_norm);
@@ -834,6 +870,20 @@ impl pulp::WithSimd for Exceeds<'_> {
         }
         None
     }
+}
+
+/// The most frequencies [`LoopSource::low_extension`] adds below a discrete grid (ten decades at
+/// the default spacing).
+const MAX_LOW_EXTENSION: usize = 4000;
+
+/// `C (I − A)⁻¹ B + D` of a sampled plant: its steady-state gain (`NaN` or `∞` if it has a pole
+/// at `z = 1`).
+pub(crate) fn steady_state_gain(p: &DiscretePlant) -> f64 {
+    let n = p.order();
+    let zero = Complex64::new(0.0, 0.0);
+    let (mut m, mut x) = (vec![zero; n * n], vec![zero; n]);
+    solve_shifted(p.a(), p.b(), Complex64::new(1.0, 0.0), &mut m, &mut x);
+    (0..n).map(|i| p.c()[i] * x[i].re).sum::<f64>() + p.feedthrough()
 }
 
 /// The plant orders whose [`FrequencyResponse::plant_at`] solve runs on the stack.

@@ -313,9 +313,9 @@ fn absurd_scales_are_refused_with_their_range() {
     let fast = TransferFunction::fopdt(1.0, 1e-3, 0.0).unwrap();
     assert!(matches!(
         DiscretePlant::new(&fast, 1e10, Discretisation::Zoh, DelayRounding::Exact),
-        Err(PlantError::InvalidParameter { name: "dt × the plant's fastest pole", .. })
+        Err(PlantError::InvalidParameter { name: "dt × the plant's fastest pole" | "model order", .. })
     ));
-    assert!(DiscretePlant::new(&fast, 1e8, Discretisation::Zoh, DelayRounding::Exact).is_ok());
+    assert!(DiscretePlant::new(&fast, 1.0, Discretisation::Zoh, DelayRounding::Exact).is_ok());
     // Gains past MAX_GAIN in their units.
     for (g, name) in [
         (Gains::new(1e300, 1.0, 0.0), "kp"),
@@ -326,4 +326,25 @@ fn absurd_scales_are_refused_with_their_range() {
         assert!(matches!(g, Err(PlantError::InvalidParameter { name: n, .. }) if n == name), "{name}: {g:?}");
     }
     assert!(Gains::new(MAX_GAIN, f64::INFINITY, 0.0).is_ok());
+}
+
+#[test]
+fn a_model_whose_realisation_loses_its_gain_is_refused() {
+    // (s + 1)ⁿ in descending coefficients: C(n, k).
+    let power = |n: usize| -> Vec<f64> {
+        (0..=n).map(|k| (1..=k).fold(1.0, |c: f64, i| c * (n + 1 - i) as f64 / i as f64)).collect()
+    };
+    for n in [3, 20, 30] {
+        let g = TransferFunction::new(&[1.0], &power(n)).unwrap();
+        let p = DiscretePlant::new(&g, n as f64 / 40.0, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let y = p.simulate(&vec![1.0; 4000]);
+        assert!((y[3999] - 1.0).abs() < 1e-6, "(s+1)^{n} settles at {}", y[3999]);
+    }
+    for n in [60, 64] {
+        let g = TransferFunction::new(&[1.0], &power(n)).unwrap();
+        assert!(matches!(
+            DiscretePlant::new(&g, n as f64 / 40.0, Discretisation::Zoh, DelayRounding::Exact),
+            Err(PlantError::InvalidParameter { name: "model order", .. })
+        ));
+    }
 }

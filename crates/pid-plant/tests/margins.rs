@@ -477,3 +477,26 @@ proptest! {
         prop_assert_eq!(m.stable, max_re < 0.0, "poles {:?}", poles);
     }
 }
+
+#[test]
+fn a_fast_sampling_or_a_slow_integral_below_the_grid_keeps_its_nyquist_count() {
+    // 1/(s + 1)³: at Δt = 10⁻⁵ s the grid's five decades below π/Δt start at 3 rad/s, above the
+    // loop's dynamics; the margins extend the grid below it (and below a slow integral's
+    // corner), and agree with the continuous model and the closed-loop poles.
+    let g = TransferFunction::new(&[1.0], &[1.0, 3.0, 3.0, 1.0]).unwrap();
+    let continuous = g.margins(Gains::new(1.0, 2.0, 0.0).unwrap(), None).unwrap();
+    for (dt, ti) in [(1e-5, 2.0), (1e-4, 2.0), (0.01, 2000.0), (0.05, 2e5)] {
+        let plant = DiscretePlant::new(&g, dt, Discretisation::Zoh, DelayRounding::Exact).unwrap();
+        let gains = Gains::new(1.0, ti, 0.0).unwrap();
+        let m = FrequencyResponse::of(&plant, DEFAULT_FREQUENCY_POINTS).unwrap().margins(gains, &PidOptions::default());
+        let radius = closed_loop_poles(&plant, gains, &PidOptions::default())
+            .unwrap()
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max);
+        assert!(m.stable && radius < 1.0, "Δt {dt}, τI {ti}: {m:?}");
+        if ti == 2.0 {
+            assert!(rel(m.ms, continuous.ms) < 1e-3, "Δt {dt}: {} against {}", m.ms, continuous.ms);
+        }
+    }
+}
