@@ -163,7 +163,7 @@ impl DiscretePlant {
             let kd = crate::frequency::steady_state_gain(&plant);
             // 10⁻³: a sampling fine against the plant's poles leaves `I − A` with few digits
             // (at Δt = 10⁻¹² τ about four), where a broken realisation is wrong in the first.
-            if !((kd - k).abs() <= 1e-3 * k.abs()) {
+            if kd.is_nan() || (kd - k).abs() > 1e-3 * k.abs() {
                 return Err(PlantError::InvalidParameter {
                     name: "model order",
                     value: n as f64,
