@@ -718,7 +718,8 @@ fn parse_box(text: &str) -> Result<GainBox, Failure> {
 }
 
 fn gains(g: &GainArgs) -> Result<Gains, Failure> {
-    Gains::new(g.kp, g.ti, g.td).or_else(|e| fail("--kp/--ti/--td", format!("{}, {}, {}", g.kp, g.ti, g.td), e))
+    Gains::new(g.kp, g.ti, g.td)
+        .or_else(|e| fail("--kp/--ti/--td", format!("{}, {}, {}", num(g.kp), num(g.ti), num(g.td)), e))
 }
 
 fn print(json: bool, value: serde_json::Value, table: impl FnOnce()) {
@@ -849,8 +850,18 @@ fn run(cli: Cli) -> Result<(), Failure> {
             spinner.finish_and_clear();
             let opt = opt?;
             let seconds = start.elapsed().as_secs_f64();
-            warn_edges(&b, opt.gains);
             let m = robust::margins_of(&lp, opt.gains);
+            if opt.gains.kp() == 0.0 {
+                eprintln!("warning: the best gains are Kp = 0, no control at all: widen --box");
+            } else {
+                warn_edges(&b, opt.gains);
+            }
+            if m.as_ref().is_some_and(|m| !m.stable) {
+                eprintln!(
+                    "warning: the ISE optimum closes an unstable linear loop: it stays bounded only through the \
+                     actuator's limits (or the run is too short to show it); a spec (--robustness balanced) keeps it stable"
+                );
+            }
             let ise = opt.ise * lp.dt();
             let v = json!({"kp": opt.gains.kp(), "ti": opt.gains.ti(), "td": opt.gains.td(), "ise": ise,
                            "objective": {"kind": "ise", "value": ise},
@@ -1079,7 +1090,10 @@ fn relay_failure<T>(o: &RelayOptions, e: TuneError) -> Result<T, Failure> {
         }
         TuneError::InvalidParameter { name: "relay hysteresis", .. } => fail("--hysteresis", o.hysteresis, e),
         TuneError::InvalidParameter { name: "relay cycles", .. } => fail("--cycles", o.cycles, e),
-        TuneError::TooLarge { what: "relay max_samples", .. } => fail("--relay-max-samples", o.max_samples, e),
+        TuneError::TooLarge { what: "relay max_samples", .. }
+        | TuneError::InvalidParameter { name: "relay max_samples", .. } => {
+            fail("--relay-max-samples", o.max_samples, format!("{e} (with --cycles {})", o.cycles))
+        }
         TuneError::NoLimitCycle { reason, .. } if reason.contains("did not settle") => fail(
             "--relay-max-samples",
             o.max_samples,
@@ -1090,7 +1104,7 @@ fn relay_failure<T>(o: &RelayOptions, e: TuneError) -> Result<T, Failure> {
             format!("(levels {} and {}, around y = {})", o.bias - o.amplitude, o.bias + o.amplitude, o.setpoint),
             format!("{e} (--relay-amplitude, --relay-bias, --hysteresis, --setpoint, --relay-max-samples)"),
         ),
-        _ => fail("--start relay", "", e),
+        _ => fail("--relay / --start relay", "", e),
     }
 }
 
@@ -1349,6 +1363,15 @@ fn tune(
         box_edges(&b, gains)
     });
     let m = robust::margins_of(&lp, gains);
+    // An answer no engineer should commission says so: no control, or an unstable loop.
+    if gains.kp() == 0.0 {
+        eprintln!("warning: {name}'s best gains are Kp = 0, no control at all: a larger --budget, or widen --box");
+    } else if m.as_ref().is_some_and(|m| !m.stable) {
+        eprintln!(
+            "warning: {name}'s best gains close an unstable loop (its margins): the runs did not find a stabilising \
+             controller; a larger --budget, or --method autotune"
+        );
+    }
     let ise = ise * lp.dt(); // the integral, Σ e² Δt
     let v = json!({"method": name, "kp": gains.kp(), "ti": gains.ti(), "td": gains.td(), "ise": ise, "runs": runs,
                    "objective": {"kind": "ise", "value": ise}, "margins": robust::margins_json(m.as_ref()),

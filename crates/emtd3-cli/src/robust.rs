@@ -160,21 +160,31 @@ pub(crate) fn margins_line(m: &serde_json::Value, ms_digits: usize) -> String {
     if m["stable"] == false {
         return "unstable loop".into();
     }
-    let opt = |k: &str, unit: &str| m[k].as_f64().map_or("∞".into(), |v| format!("{v:.2}{unit}"));
-    let ms = m["ms"].as_f64().map_or("n/a".into(), |v| format!("{v:.ms_digits$}"));
+    let opt = |k: &str, unit: &str| m[k].as_f64().map_or("∞".into(), |v| format!("{}{unit}", fixed(v, 2)));
+    let ms = m["ms"].as_f64().map_or("n/a".into(), |v| fixed(v, ms_digits));
     format!("Ms {ms}  GM {}  PM {}", opt("gm", ""), opt("pm", "°"))
+}
+
+/// `v` to `digits` decimals, or in scientific notation where that would print more than a dozen
+/// digits before the point or only zeros after it (a gain margin of 4e300, a gain of 1e-300).
+pub(crate) fn fixed(v: f64, digits: usize) -> String {
+    if v.is_finite() && v != 0.0 && !(1e-3..1e9).contains(&v.abs()) {
+        format!("{v:.digits$e}")
+    } else {
+        format!("{v:.digits$}")
+    }
 }
 
 /// Every margin, one per line.
 pub(crate) fn print_margins(m: &Margins) {
-    let opt = |v: Option<f64>, unit: &str| v.map_or("none".into(), |v| format!("{v:.4}{unit}"));
+    let opt = |v: Option<f64>, unit: &str| v.map_or("none".into(), |v| format!("{}{unit}", fixed(v, 4)));
     out!("stable          {}", if m.stable { "yes" } else { "NO: the closed loop is unstable" });
-    out!("Ms  max |S|     {:.4}", m.ms);
-    out!("Mt  max |T|     {:.4}", m.mt);
+    out!("Ms  max |S|     {}", fixed(m.ms, 4));
+    out!("Mt  max |T|     {}", fixed(m.mt, 4));
     out!("gain margin     {}  at ω180 {}", opt(m.gm, ""), opt(m.w180, " rad/s"));
     out!("phase margin    {}  at ωc {}", opt(m.pm, "°"), opt(m.wc, " rad/s"));
     out!("delay margin    {}", opt(m.delay_margin, " s"));
-    out!("Mks max |C S|   {:.4}", m.mks);
+    out!("Mks max |C S|   {}", fixed(m.mks, 4));
     out!("bandwidth       {}", opt(m.bandwidth, " rad/s"));
 }
 
@@ -233,6 +243,11 @@ fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, 
         TuneError::SpecInfeasible { .. } => {
             fail("--robustness/--ms/--mt/--gm/--pm/--mks", spec, format!("{e} (--box)"))
         }
+        TuneError::NoStableGains { .. } => fail(
+            "--load/--setpoint",
+            "",
+            format!("{e}: every run diverged; a smaller --load or --setpoint, wider --u-min/--u-max, or a wider --box"),
+        ),
         e => fail("--grid-points", grid_points, e),
     }
 }
@@ -338,6 +353,17 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
         curve.push(pid_tune::TradeoffPoint { ms_bound: ms, optimum });
     }
     spinner.finish_and_clear();
+    let none: Vec<String> = curve
+        .iter()
+        .filter(|pt| pt.optimum.as_ref().is_some_and(|o| o.gains.kp() == 0.0))
+        .map(|pt| num(pt.ms_bound))
+        .collect();
+    if !none.is_empty() {
+        eprintln!(
+            "warning: under Ms ≤ {} the best gains are Kp = 0, no control at all: loosen those bounds or widen --box",
+            none.join(", ")
+        );
+    }
     if curve.iter().all(|p| p.optimum.is_none()) {
         let list: Vec<String> = ms_values.iter().map(|&m| num(m)).collect();
         return fail(

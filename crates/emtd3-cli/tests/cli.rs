@@ -459,3 +459,33 @@ fn margins_and_tradeoff_refuse_what_they_cannot_use_or_find() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.code() == Some(2) && err.contains("--ms-values"), "{err}");
 }
+
+#[test]
+fn answers_no_engineer_should_commission_are_flagged_and_absurd_numbers_print_short() {
+    let stderr = |args: &[&str]| {
+        let out = emtd3(args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
+    };
+    // One Nelder–Mead run from the box centre: an unstable loop, said so.
+    let (code, err, _) = stderr(&["tune", "--tf", "1/(s+1)^3", "--method", "nelder-mead", "--budget", "1"]);
+    assert_eq!(code, Some(0));
+    assert!(err.contains("unstable loop"), "{err}");
+    // A load no gains hold: the error names the load, not the grid or the spec.
+    let (code, err, _) = stderr(&["optimum", "--tf", "1/(s+1)^3", "--load", "1e300", "--grid-points", "512"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("--load/--setpoint") && err.contains("diverged"), "{err}");
+    // A gain of 1e300 is refused and echoed short; a gain margin of 4e300 prints short.
+    let (code, err, _) = stderr(&["evaluate", "--tf", "1/(s+1)^3", "--kp", "1e300", "--ti", "1", "--td", "0"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("1e300") && err.len() < 400, "{err}");
+    let (_, _, out) = stderr(&["evaluate", "--tf", "1/(s+1)^3", "--kp", "1e-300", "--ti", "2", "--td", "0"]);
+    assert!(out.contains("GM 3.96e300") && out.lines().all(|l| l.len() < 200), "{out}");
+    // A model the sampled realisation cannot represent is refused, not simulated as y ≡ 0.
+    let (code, err, _) = stderr(&["evaluate", "--tf", "1/(s+1)^60", "--kp", "0.1", "--ti", "64", "--td", "0"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("model order") && !err.contains("smaller --dt"), "{err}");
+}

@@ -122,10 +122,11 @@ impl TransferFunction {
     /// The grid is log-spaced, 400 points a decade, from a thousandth of the slowest time scale
     /// of the loop (poles, zeros, dead time, `τI`, `τD`, `T_f`) to a thousand times the fastest
     /// and on to where `|L|` has rolled off below `10⁻³`, with at least 32 points a period
-    /// `2π/θ` of the dead time's phase. Beyond the grid the limits count: with a delay and a loop
-    /// gain that tends to a constant `ρ` (an unfiltered derivative on a plant of relative degree
-    /// one) the locus circles at radius `ρ` for ever, so `Ms ≥ 1/(1 − ρ)`, and `ρ ≥ 1` is an
-    /// unstable loop (infinitely many poles in the right half plane).
+    /// `2π/θ` of the dead time's phase up to ten times that roll-off (and at least `100/θ`).
+    /// Beyond the grid the limits count: with a delay and a loop gain that tends to a constant
+    /// `ρ` (an unfiltered derivative on a plant of relative degree one) the locus circles at
+    /// radius `ρ` for ever, so `Ms ≥ 1/(1 − ρ)`, and `ρ ≥ 1` is an unstable loop (infinitely
+    /// many poles in the right half plane).
     ///
     /// Errors: [`PlantError::InvalidParameter`] for a loop `C P` that is improper (an unfiltered
     /// derivative on a plant with direct feedthrough) or a plant with poles on the imaginary axis
@@ -243,7 +244,11 @@ impl TransferFunction {
         let decades = (hi / lo).log10();
         let ratio = 10f64.powf(1.0 / PER_DECADE);
         let max_step = if theta > 0.0 { 2.0 * PI / (PER_DELAY_PERIOD * theta) } else { f64::INFINITY };
-        let estimate = decades * PER_DECADE + if theta > 0.0 { hi / max_step } else { 0.0 };
+        // The delay's phase is resolved while the loop's gain matters: to ten times its roll-off
+        // (and at least 100/θ); beyond, the ripples of a vanishing |L| move no margin, and a gain
+        // that tends to a constant is counted in closed form (`beyond`).
+        let linear_until = if theta > 0.0 { (10.0 * roll_off).max(100.0 / theta).min(hi) } else { 0.0 };
+        let estimate = (decades * PER_DECADE + if theta > 0.0 { linear_until / max_step } else { 0.0 }).ceil();
         if !(estimate.is_finite() && estimate <= MAX_POINTS as f64) {
             return Err(PlantError::TooLarge {
                 what: "continuous frequency grid points",
@@ -255,7 +260,7 @@ impl TransferFunction {
         let mut w = lo;
         while w < hi {
             omega.push(w);
-            w = (w * ratio).min(w + max_step);
+            w = if w < linear_until { (w * ratio).min(w + max_step) } else { w * ratio };
         }
         omega.push(hi);
         let mut src = Continuous {

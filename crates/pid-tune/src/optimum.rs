@@ -256,7 +256,7 @@ impl Grid {
                     return Err(TuneError::InvalidParameter {
                         name: "grid points",
                         value: n as f64,
-                        expected: "at least 2 per free axis of the box (2^k in all)",
+                        expected: "at least 2 points along each free axis of the box: 2^k in all for k free axes (8 with three)",
                     });
                 }
                 Ok(core::array::from_fn(|i| if hi[i] > lo[i] { (hi[i] - lo[i]) / (m - 1) as f64 } else { 1.0 }))

@@ -528,6 +528,8 @@ const PASS_STRIDES: [usize; 3] = [4, 2, 1];
 struct Pass<'a, P> {
     problem: Problem<'a, P>,
     layout: &'a Layout,
+    /// Whether any run of the passes had a finite objective (none: every loop diverged).
+    finite: core::sync::atomic::AtomicBool,
 }
 
 impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
@@ -552,6 +554,9 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
                         let mut out = [f64::INFINITY; LANES];
                         ev.bounded_lanes(&gains[..batch.len()], bound, &mut out[..batch.len()]);
                         for (l, &(g, idx)) in batch.iter().enumerate() {
+                            if out[l].is_finite() {
+                                self.finite.store(true, core::sync::atomic::Ordering::Relaxed);
+                            }
                             if out[l] > bound || !out[l].is_finite() {
                                 continue;
                             }
@@ -633,7 +638,9 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
 /// Needs the plant's linear model for the margins ([`pid_plant::PlantError::NotLinear`]
 /// otherwise). Errors: [`TuneError::SpecInfeasible`] when no grid point is stable and meets the
 /// spec (a looser spec, or a larger box), with the smallest violation among its points (every
-/// fourth along each axis of a grid of more than 20 000).
+/// fourth along each axis of a grid of more than 20 000); [`TuneError::NoStableGains`] when every
+/// run of the grid diverged (an objective no gains in the box keep finite: a load or setpoint
+/// beyond the loop's reach), whatever the spec.
 ///
 /// ```
 /// use pid_plant::paper;
@@ -686,7 +693,7 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
     let (options, spec) = (lp.options(), search.spec);
     let evaluator = search.objective.evaluator(lp)?;
     let problem = Problem { evaluator: &evaluator, fr: &fr, spec, options, bounds };
-    let pass = Pass { problem, layout: &layout };
+    let pass = Pass { problem, layout: &layout, finite: core::sync::atomic::AtomicBool::new(false) };
     // 1. The first passes, on every fourth and every second point along each axis, then 2. the
     // grid, each pruned by the best feasible value of the pass before.
     let (mut bound, mut margin_evaluations, mut evaluations) = (f64::INFINITY, 0usize, 0usize);
@@ -713,7 +720,7 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         }
         let v = ev.value(g);
         evaluations += 1;
-        if start.is_none_or(|(best, _)| v < best) {
+        if v.is_finite() && start.is_none_or(|(best, _)| v < best) {
             margin_evaluations += 1;
             if spec.satisfied_by(&pass.problem.margins(g)) {
                 (start, seed) = (Some((v, g)), Some(k));
@@ -721,6 +728,11 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         }
     }
     let Some((start_value, start_gains)) = start else {
+        // Every run diverged (a load or setpoint no controller in the box holds): no spec is
+        // to blame.
+        if !pass.finite.load(core::sync::atomic::Ordering::Relaxed) {
+            return Err(TuneError::NoStableGains { points: grid_points });
+        }
         // Every point of a small grid, every fourth along each axis of a large one.
         let stride = if grid_points <= 20_000 { 1 } else { PASS_STRIDES[0] };
         let least_violation = pass.least_violation(stride);

@@ -249,3 +249,15 @@ fn ms_tuned_simc_meets_its_ms_within_a_hundredth_on_the_batch() {
         }
     }
 }
+
+#[test]
+fn an_objective_that_diverges_everywhere_is_no_stable_gains_not_a_spec() {
+    // A load step of 1e14 drives every loop past the divergence bound: no run has a finite
+    // objective, and the error says so instead of blaming the spec.
+    let lp = lag_loop();
+    let search = ConstrainedSearch {
+        grid: Grid::Points(512),
+        ..ConstrainedSearch::new(Objective::Load { size: 1e14 }, Spec::balanced())
+    };
+    assert!(matches!(find_constrained_optimum(&lp, &small_box(), &search), Err(TuneError::NoStableGains { .. })));
+}
