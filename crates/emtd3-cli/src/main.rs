@@ -759,6 +759,8 @@ fn plot(a: &LoopArgs, lp: &mut ClosedLoop, named: &[(&str, Gains)]) -> Result<()
 
 /// One run of the arguments' loop with their gains.
 struct Run {
+    /// The plant's model (the identified one for `--step-data`).
+    model: TransferFunction,
     lp: ClosedLoop,
     gains: Gains,
     traj: Trajectory,
@@ -788,13 +790,13 @@ fn run_once(a: &LoopArgs, g: &GainArgs, command: &str) -> Result<Run, Failure> {
             num(n as f64 * lp.dt())
         );
     }
-    Ok(Run { lp, gains, traj, ise, diverged_at })
+    Ok(Run { model: p.tf, lp, gains, traj, ise, diverged_at })
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Evaluate { lp: a, gains: g } => {
-            let Run { mut lp, gains: g, traj, ise, diverged_at } = run_once(&a, &g, "evaluate")?;
+            let Run { mut lp, gains: g, traj, ise, diverged_at, .. } = run_once(&a, &g, "evaluate")?;
             let m = Metrics::from_trajectory(&traj, lp.dt());
             let margins = robust::margins_of(&lp, g);
             let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "iae": m.iae, "itae": m.itae,
@@ -820,7 +822,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             plot(&a, &mut lp, &[("gains", g)])
         }
         Command::Step { lp: a, gains: g } => {
-            let Run { mut lp, gains: g, traj, ise, diverged_at } = run_once(&a, &g, "step")?;
+            let Run { mut lp, gains: g, traj, ise, diverged_at, .. } = run_once(&a, &g, "step")?;
             let t: Vec<f64> = (0..traj.len()).map(|n| n as f64 * lp.dt()).collect();
             let v = json!({"kp": g.kp(), "ti": g.ti(), "td": g.td(), "ise": ise, "diverged_at": diverged_at,
                            "t": t, "y": traj.y, "u": traj.u});
@@ -893,11 +895,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 ],
                 "the margins are of the linear loop: no run, no setpoint, no actuator limits",
             )?;
-            let Run { lp, gains: g, .. } = run_once(&a, &g, "margins")?;
+            let Run { model, lp, gains: g, .. } = run_once(&a, &g, "margins")?;
             let m = lp.margins(g).or_else(|e| fail("--tf/--num/--step-data", "", e))?;
             // The continuous-time model under the continuous PID: what a textbook or another
             // tool reports for the model, beside the sampled loop's exact margins.
-            let model = plant(&a)?.tf;
             let continuous = model.margins(g, lp.options().derivative_filter);
             let continuous_json = match &continuous {
                 Ok(c) => robust::margins_json(Some(c)),

@@ -893,7 +893,7 @@ fn nelder_mead_on_cheap_test<P: Plant + Clone>(
             }
             if eager && v < best_checked {
                 checks += 1;
-                if !spec.satisfied_by(&fr.margins(g, &options)) {
+                if !spec.satisfied_by(&problem.margins(g)) {
                     return f64::INFINITY;
                 }
                 best_checked = v;
