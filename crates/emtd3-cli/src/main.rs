@@ -1368,9 +1368,11 @@ fn tune(
     if gains.kp() == 0.0 {
         eprintln!("warning: {name}'s best gains are Kp = 0, no control at all: a larger --budget, or widen --box");
     } else if m.as_ref().is_some_and(|m| !m.stable) {
+        let other = if name == "autotune" { "" } else { ", or --method autotune" };
         eprintln!(
-            "warning: {name}'s best gains close an unstable loop (its margins): the runs did not find a stabilising \
-             controller; a larger --budget, or --method autotune"
+            "warning: {name}'s best gains close an unstable loop (its margins): its runs did not tell it from a \
+             stabilising controller; a longer run (--samples: an unstable loop's error must grow within it), a larger \
+             --budget{other}"
         );
     }
     let ise = ise * lp.dt(); // the integral, Σ e² Δt
