@@ -380,6 +380,88 @@ impl FrequencyResponse {
         self.exceeds_on(Unit::Machine, gains, options, bounds, start)
     }
 
+    /// [`FrequencyResponse::exceeds`], and beyond the grid where it matters: each stretch of the
+    /// grid where a bounded peak comes within [`NEAR_BOUND`] (1 %) of its bound has its local
+    /// maxima refined between their grid neighbours, as [`FrequencyResponse::margins`] refines
+    /// them. `Some(k)`: the loop breaks a bound at grid frequency `k` or within one grid step of
+    /// it; like `exceeds`' answer, it is exact. `None`: no grid frequency breaks a bound and no
+    /// refined peak near one does. A peak that rises between two grid frequencies by more than
+    /// 1 % above both (a resonance sharper than the grid resolves), or by more than
+    /// [`PARABOLA_TRUST`] times what the parabola through the grid values says, is still
+    /// missed: [`FrequencyResponse::margins`] alone decides those.
+    ///
+    /// The cheap test of a search that presses against a bound, where most candidates have a
+    /// grid peak just under it: one grid scan (at the frequency `start` first, the one that broke
+    /// a bound for the caller's last candidate), and where a local maximum comes near its bound,
+    /// the parabola through it and its neighbours; only where that parabola rises to within
+    /// [`PARABOLA_TRUST`] times its rise of the bound, a golden-section search off the grid.
+    ///
+    /// ```
+    /// use pid_plant::{paper, Gains, PeakBounds};
+    /// let lp = paper::closed_loop()?;
+    /// let fr = lp.frequency_response(2000)?;
+    /// let g = Gains::new(2.0, 12.0, 4.0)?;
+    /// let ms = fr.margins(g, &lp.options()).ms;
+    /// let grid_ms = fr.grid_margins(g, &lp.options()).ms;
+    /// // A bound between the grid's peak and the refined one: only the refined test sees it broken.
+    /// let b = PeakBounds { ms: 0.5 * (ms + grid_ms), ..PeakBounds::NONE };
+    /// assert!(grid_ms < b.ms && b.ms < ms);
+    /// assert_eq!(fr.exceeds(g, &lp.options(), b, 0), None);
+    /// assert!(fr.exceeds_refined(g, &lp.options(), b, 0).is_some());
+    /// assert_eq!(fr.exceeds_refined(g, &lp.options(), PeakBounds { ms, ..PeakBounds::NONE }, 0), None);
+    /// # Ok::<(), pid_plant::PlantError>(())
+    /// ```
+    pub fn exceeds_refined(
+        &self,
+        gains: Gains,
+        options: &PidOptions,
+        bounds: PeakBounds,
+        start: usize,
+    ) -> Option<usize> {
+        let src = Discrete { fr: self, c: Controller::new(gains, options, self.dt()) };
+        let limits = [bounds.ms, bounds.mt, bounds.mks];
+        let near = limits.map(|b| b / (1.0 + NEAR_BOUND));
+        let (omega, n) = (&self.omega, self.omega.len());
+        let none = [f64::NEG_INFINITY; 3];
+        let at = |k: usize| if k < n { grid_peaks(&src, k) } else { none };
+        let breaks = |v: [f64; 3]| (0..3).any(|i| v[i] > limits[i]);
+        // The frequency that broke a bound for the caller's last candidate first.
+        if start < n && breaks(at(start)) {
+            return Some(start);
+        }
+        let mut pos = 0;
+        while pos < n {
+            // The next grid frequency where a peak comes near its bound.
+            let scan = Exceeds {
+                split: &self.split,
+                c: src.c,
+                squared: near.map(|v| v * v),
+                check: [near[1].is_finite(), near[2].is_finite()],
+                range: (pos, n),
+            };
+            let Some(first) = Unit::Machine.run(scan).flatten() else { break };
+            // Its stretch, each local maximum of a near peak refined.
+            let (mut prev, mut here, mut k) = (if first > 0 { at(first - 1) } else { none }, at(first), first);
+            while (0..3).any(|i| here[i] > near[i]) {
+                if breaks(here) {
+                    return Some(k);
+                }
+                let next = at(k + 1);
+                for i in 0..3 {
+                    if here[i] > near[i] && here[i] >= prev[i] && here[i] >= next[i] {
+                        let x = [omega[k.saturating_sub(1)], omega[k], omega[(k + 1).min(n - 1)]];
+                        if rises_above(x, [prev[i], here[i], next[i]], limits[i], &|w| peak_at(&src, i, w)) {
+                            return Some(k);
+                        }
+                    }
+                }
+                (prev, here, k) = (here, next, k + 1);
+            }
+            pos = k + 1;
+        }
+        None
+    }
+
     /// [`FrequencyResponse::exceeds`] on a given vector unit (the tests run each).
     fn exceeds_on(&self, unit: Unit, gains: Gains, options: &PidOptions, b: PeakBounds, start: usize) -> Option<usize> {
         let n = self.omega.len();
@@ -561,7 +643,7 @@ pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
         let (ck, l) = if k < e { ext[k] } else { src.grid(k - e) };
         let f = one + l;
         let (f_norm, l_norm, arg) = (norm(f), norm(l), f.arg());
-        let (s, t, cs) = (1.0 / f_norm, l_norm / f_norm, norm(ck) / f_norm);
+        let [s, t, cs] = peaks_of(ck, l_norm, f_norm);
         for (peak, v) in [(&mut ms, s), (&mut mt, t), (&mut mks, cs)] {
             peak.push(k, v);
         }
@@ -672,15 +754,9 @@ pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
             peak.max = v;
         }
     }
-    let s_at = |w: f64| (one + exact(w).1).inv().norm();
-    let t_at = |w: f64| {
-        let l = exact(w).1;
-        (l / (one + l)).norm()
-    };
-    let cs_at = |w: f64| {
-        let (ck, l) = exact(w);
-        (ck / (one + l)).norm()
-    };
+    let s_at = |w: f64| peak_at(src, 0, w);
+    let t_at = |w: f64| peak_at(src, 1, w);
+    let cs_at = |w: f64| peak_at(src, 2, w);
     Margins {
         stable,
         ms: peak(ms, what.peaks[0], &s_at),
@@ -692,6 +768,66 @@ pub(crate) fn margins_of(src: &impl LoopSource, what: Refine) -> Margins {
         delay_margin,
         mks: peak(mks, what.peaks[2], &cs_at),
         bandwidth,
+    }
+}
+
+/// How near its bound a grid peak comes before [`FrequencyResponse::exceeds_refined`] refines
+/// it: within 1 %. A peak between two grid frequencies rises above both by about
+/// `c (Δ ln ω)² / 8` relative, `c` its curvature in `ln ω`: with the default grid's 0.58 %
+/// spacing, `4 · 10⁻⁶ c`, so 1 % covers resonances to a curvature of 2 500.
+pub const NEAR_BOUND: f64 = 0.01;
+
+/// Whether the curve `f`, sampled at `x` with values `y` (`y[1]` no lower than its neighbours),
+/// rises above `limit` between `x[0]` and `x[2]`. The parabola through the three points says
+/// how far the peak rises above them: where [`PARABOLA_TRUST`] times that stays under `limit`,
+/// it does not; otherwise the golden-section search of [`FrequencyResponse::margins`] decides,
+/// stopping at the first value above `limit`. A `true` is exact (a value of `f` above `limit`).
+fn rises_above(x: [f64; 3], y: [f64; 3], limit: f64, f: &dyn Fn(f64) -> f64) -> bool {
+    if parabola_rise(x, y).is_some_and(|rise| y[1] + PARABOLA_TRUST * rise <= limit) {
+        return false;
+    }
+    golden_max_until(x[0], x[2], f, limit) > limit
+}
+
+/// How many times the rise of the parabola through three grid values
+/// [`FrequencyResponse::exceeds_refined`] allows a peak to rise before it calls the peak under a
+/// bound without refining it: a resonance is asymmetric in `ω`, and the parabola can fall short
+/// of its peak by a good fraction of its rise (and by more on a resonance sharper than the grid,
+/// a near-marginal loop's: a cheap test, not a proof).
+pub const PARABOLA_TRUST: f64 = 8.0;
+
+/// How far the parabola through `(x[j], y[j])` rises above `y[1]`, if it opens downwards with
+/// its vertex strictly inside `(x[0], x[2])`.
+fn parabola_rise(x: [f64; 3], y: [f64; 3]) -> Option<f64> {
+    let (d0, d2) = (x[0] - x[1], x[2] - x[1]);
+    let (r0, r2) = (y[0] - y[1], y[2] - y[1]);
+    let det = d0 * d2 * (d0 - d2);
+    let a = (r0 * d2 - r2 * d0) / det;
+    let b = (d0 * d0 * r2 - d2 * d2 * r0) / det;
+    let (xv, rise) = (x[1] - b / (2.0 * a), -b * b / (4.0 * a));
+    (a < 0.0 && rise.is_finite() && xv > x[0] && xv < x[2]).then_some(rise)
+}
+
+/// `|S|`, `|T|`, `|C S|` from `C`, `|L|` and `|1 + L|`: the grid values of the peaks.
+#[inline]
+fn peaks_of(c: Complex64, l_norm: f64, f_norm: f64) -> [f64; 3] {
+    [1.0 / f_norm, l_norm / f_norm, norm(c) / f_norm]
+}
+
+/// The peaks' curves at grid point `k` ([`peaks_of`], as [`margins_of`] reads them).
+fn grid_peaks(src: &impl LoopSource, k: usize) -> [f64; 3] {
+    let (c, l) = src.grid(k);
+    peaks_of(c, norm(l), norm(Complex64::new(1.0, 0.0) + l))
+}
+
+/// Peak curve `which` (`|S|`, `|T|`, `|C S|`) off the grid, at `ω = w`: what refines a peak.
+fn peak_at(src: &impl LoopSource, which: usize, w: f64) -> f64 {
+    let one = Complex64::new(1.0, 0.0);
+    let (c, l) = src.exact(w);
+    match which {
+        0 => (one + l).inv().norm(),
+        1 => (l / (one + l)).norm(),
+        _ => (c / (one + l)).norm(),
     }
 }
 
@@ -971,7 +1107,12 @@ fn lerp(x: Complex64, y: Complex64, a: f64, b: f64, w: f64) -> Complex64 {
 }
 
 /// The maximum of `f` on `[a, b]` by golden-section search (unimodal there).
-fn golden_max(mut a: f64, mut b: f64, f: &dyn Fn(f64) -> f64) -> f64 {
+fn golden_max(a: f64, b: f64, f: &dyn Fn(f64) -> f64) -> f64 {
+    golden_max_until(a, b, f, f64::INFINITY)
+}
+
+/// [`golden_max`], stopping as soon as a value exceeds `stop`.
+fn golden_max_until(mut a: f64, mut b: f64, f: &dyn Fn(f64) -> f64, stop: f64) -> f64 {
     let r = (5f64.sqrt() - 1.0) / 2.0;
     let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
     let (mut fc, mut fd) = (f(c), f(d));
@@ -990,7 +1131,7 @@ fn golden_max(mut a: f64, mut b: f64, f: &dyn Fn(f64) -> f64) -> f64 {
         }
         best = best.max(fc).max(fd);
         // Beyond a relative width of √ε a maximum's values differ by rounding alone.
-        if b - a <= 1e-8 * b {
+        if b - a <= 1e-8 * b || best > stop {
             break;
         }
     }

@@ -79,8 +79,8 @@ pub use discrete::{DelayRounding, DiscretePlant, Discretisation, MAX_DELAY_SAMPL
 pub use error::{PlantError, Result, SAMPLING_RANGE};
 pub use expm::expm;
 pub use frequency::{
-    DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, PeakBounds,
-    closed_loop_poles,
+    DEFAULT_FREQUENCY_POINTS, FrequencyResponse, LoopPoint, MAX_FREQUENCY_POINTS, Margins, NEAR_BOUND, PARABOLA_TRUST,
+    PeakBounds, closed_loop_poles,
 };
 pub use gain_box::{DEFAULT_TI_FLOOR, GainBox};
 pub use gains::{Gains, MAX_GAIN};

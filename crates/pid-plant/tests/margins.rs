@@ -292,6 +292,51 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// `exceeds_refined`'s answers: a frequency it names has the peak above the bound next to
+    /// it (recomputed by `loop_at` on a fine sampling around it), it names none for a bound just
+    /// over the refined peak of `margins`, and one for a bound under the grid's own peak, from
+    /// any start. (Between the grid's peak and the refined one it decides by the parabola
+    /// through the grid values: a cheap test, not a proof.)
+    #[test]
+    fn exceeds_refined_names_a_frequency_only_where_a_bound_breaks(
+        k in 0.2f64..5.0, t1 in 0.5f64..20.0, r in 0.05f64..1.0, theta in 0.05f64..5.0,
+        kp in 0.0f64..10.0, ti in 0.3f64..40.0, td in 0.0f64..3.0, ratio in 2.0f64..20.0,
+        which in 0usize..3, start in 0usize..700, fraction in 0.0f64..1.0,
+    ) {
+        let dt = (t1 / 20.0).min(0.5);
+        let fr = FrequencyResponse::of(&sopdt(k, t1, r * t1, theta, dt), 600).unwrap();
+        let options = PidOptions { derivative_filter: Some(DerivativeFilter::Ratio(ratio)), ..PidOptions::default() };
+        let gains = Gains::new(kp, ti, td).unwrap();
+        let m = fr.margins(gains, &options);
+        let peak = [m.ms, m.mt, m.mks][which];
+        prop_assume!(peak > 0.0 && peak.is_finite());
+        let bound = |v: f64| {
+            let mut b = PeakBounds::NONE;
+            *[&mut b.ms, &mut b.mt, &mut b.mks][which] = v;
+            b
+        };
+        let value = |p: &LoopPoint| [p.s().norm(), p.t().norm(), (p.c * p.s()).norm()][which];
+        let grid_peak = fr.loop_response(gains, &options).iter().map(value).fold(0.0f64, f64::max);
+        let omega = fr.omega();
+        // Any bound from a tenth of the grid's peak to the refined peak.
+        let b = (0.1 + 0.9 * fraction) * peak;
+        match fr.exceeds_refined(gains, &options, bound(b), start) {
+            Some(i) => {
+                let (lo, hi) = (omega[i.saturating_sub(1)], omega[(i + 1).min(omega.len() - 1)]);
+                let highest = (0..=4000)
+                    .map(|s| value(&fr.loop_at(gains, &options, lo + (hi - lo) * s as f64 / 4000.0)))
+                    .fold(0.0f64, f64::max);
+                prop_assert!(highest > b * (1.0 - 1e-9), "around index {}: {} under {}", i, highest, b);
+            }
+            None => prop_assert!(b >= grid_peak, "the grid's peak {} breaks {}", grid_peak, b),
+        }
+        prop_assert_eq!(fr.exceeds_refined(gains, &options, bound(peak * (1.0 + 1e-7)), start), None);
+    }
+}
+
 #[test]
 fn no_control_is_stable_only_on_a_stable_plant() {
     // Kp = 0 (so Ki = Kd = 0): the loop is the plant itself. The count of 1 + L's winding sees

@@ -598,6 +598,18 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
         (None, candidates.len())
     }
 
+    /// The first of `candidates` (sorted) more than one grid step from grid point `from` along
+    /// some axis whose margins meet the spec, and the margin evaluations that took.
+    fn feasible_apart(&self, candidates: &[(f64, usize)], from: usize) -> (Option<(f64, usize)>, usize) {
+        let (at, step) = (self.layout.point(from), self.layout.step);
+        let apart = |idx: usize| {
+            let x = self.layout.point(idx);
+            (0..3).any(|i| (x[i] - at[i]).abs() > 1.5 * step[i])
+        };
+        let far: Vec<(f64, usize)> = candidates.iter().copied().filter(|&(_, idx)| apart(idx)).collect();
+        self.first_feasible(&far)
+    }
+
     /// The smallest violation of the spec ([`Spec::violation`]) among the grid points whose
     /// every axis index is a multiple of `stride`: what [`TuneError::SpecInfeasible`] reports.
     fn least_violation(&self, stride: usize) -> f64 {
@@ -629,11 +641,14 @@ impl<P: Plant + Clone + Send + Sync> Pass<'_, P> {
 ///    grid ([`FrequencyResponse::exceeds`]: one frequency where a peak breaks its bound), and
 ///    only for the few points that survive both, the margins refined and checked in full
 ///    (stability, every bound).
-/// 3. **The polish**, a Nelder–Mead from the best feasible grid point on the cheap test, its
-///    best points checked in full afterwards (the answer always meets the spec; the grid point
-///    if no polished point beats it). Where its best points' refined peaks lie just over a
-///    bound, between grid frequencies, it runs again with the cheap test tightened; and it
-///    restarts from its answer while that improves.
+/// 3. **The polish**, a Nelder–Mead from the best feasible grid point on the cheap test
+///    ([`FrequencyResponse::exceeds_refined`]: the grid's reject, and a peak near its bound
+///    refined between grid frequencies), its best points checked in full afterwards (the answer
+///    always meets the spec; the grid point if no polished point beats it). Where its best
+///    points' refined peaks still lie just over a bound, it runs again with the cheap test
+///    tightened; it restarts from its answer while that improves; and where it gained more than
+///    5 % on the grid's point (a grid coarse against the feasible region), it runs again from
+///    the best feasible grid point more than a grid step away.
 ///
 /// Needs the plant's linear model for the margins ([`pid_plant::PlantError::NotLinear`]
 /// otherwise). Errors: [`TuneError::SpecInfeasible`] when no grid point is stable and meets the
@@ -697,9 +712,10 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
     // 1. The first passes, on every fourth and every second point along each axis, then 2. the
     // grid, each pruned by the best feasible value of the pass before.
     let (mut bound, mut margin_evaluations, mut evaluations) = (f64::INFINITY, 0usize, 0usize);
-    let mut best = None;
+    let (mut best, mut last) = (None, Vec::new());
     for stride in PASS_STRIDES {
-        let (found, checks) = pass.first_feasible(&pass.candidates(stride, bound));
+        last = pass.candidates(stride, bound);
+        let (found, checks) = pass.first_feasible(&last);
         margin_evaluations += checks;
         evaluations += dims.iter().map(|&d| d.div_ceil(stride)).product::<usize>();
         // A pass's best bounds the next, which contains it: it can only be found again or beaten.
@@ -711,6 +727,7 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         Some((v, idx)) => Some((v, bounds.gains(layout.point(idx))?)),
         None => None,
     };
+    let grid_index = best.map(|(_, idx)| idx);
     // The caller's seeds: the best that beats the grid's best and meets the spec is polished too.
     let (mut start, mut seed) = (grid, None);
     let mut ev = evaluator.clone();
@@ -753,6 +770,22 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
                 (value, gains) = (v, g);
             }
         }
+        // Where the polish gained much on the grid's point, the grid resolves the feasible region
+        // coarsely and the simplex's path decides which part of the spec's boundary it ends on:
+        // it runs again from the best feasible grid point away from the first.
+        if let Some(from) = grid_index.filter(|_| value < (1.0 - SECOND_START_GAIN) * grid_value) {
+            let (apart, checks) = pass.feasible_apart(&last, from);
+            margin_evaluations += checks;
+            if let Some((v0, idx)) = apart {
+                let (v, g, runs, checks) =
+                    polish(&pass.problem, bounds.gains(layout.point(idx))?, v0, step, nm_options)?;
+                evaluations += runs;
+                margin_evaluations += checks;
+                if v < value {
+                    (value, gains) = (v, g);
+                }
+            }
+        }
     }
     let margins = fr.margins(gains, &options);
     let active = spec.active(&margins, 5e-3);
@@ -782,6 +815,10 @@ pub fn find_constrained_optimum_from<P: Plant + Clone + Send + Sync>(
         margin_evaluations,
     })
 }
+
+/// How much better than the grid's point (relative) the polish must end for it to run again from
+/// a second grid point: 5 %.
+const SECOND_START_GAIN: f64 = 0.05;
 
 /// Rounds of one Nelder–Mead of the polish: each after the first tightens the cheap test's peak
 /// bounds by what the last round's refined peaks exceeded them by.
@@ -821,14 +858,14 @@ impl<P> Problem<'_, P> {
 /// `start_value`: `(value, gains, objective runs, refined margin evaluations)`, the grid point
 /// itself if nothing feasible beats it.
 ///
-/// Each Nelder–Mead runs on the cheap test: a point that a grid frequency rejects
-/// ([`FrequencyResponse::exceeds`]) is `+∞`, every other keeps its value and is recorded.
-/// Afterwards the recorded points are checked in full, best first, up to [`POLISH_CHECKS`] of
-/// them; the first that meets the spec is the answer. A peak can lie between grid frequencies
-/// (the more so where a long dead time turns `L` fast), so the simplex, which presses against
-/// the bound, may end on points whose refined peak is just over it: then the next round runs
-/// again with the peak bounds tightened by twice the largest relative excess seen, up to
-/// [`POLISH_ROUNDS`] rounds. A gain or phase margin has no cheap test: with one in the spec, a
+/// Each Nelder–Mead runs on the cheap test: a point that [`FrequencyResponse::exceeds_refined`]
+/// rejects (a grid frequency, or a peak near its bound refined between grid frequencies) is
+/// `+∞`, every other keeps its value and is recorded. Afterwards the recorded points are checked
+/// in full, best first, up to [`POLISH_CHECKS`] of them; the first that meets the spec is the
+/// answer. A peak sharper than the cheap test's parabola can still lie over the bound between
+/// grid frequencies, so the simplex, which presses against the bound, may end on points whose
+/// refined peak is just over it: then the next round runs again with the peak bounds tightened
+/// by twice the largest relative excess seen, up to [`POLISH_ROUNDS`] rounds. A gain or phase margin has no cheap test: with one in the spec, a
 /// point that would beat the best point checked so far is checked in full at once. The whole
 /// restarts from its answer, with half the simplex, while that improves (up to
 /// [`POLISH_RESTARTS`] times).
@@ -882,7 +919,7 @@ fn nelder_mead_on_cheap_test<P: Plant + Clone>(
         let mut objective = |x: &[f64]| {
             let Ok(g) = bounds.gains([x[0], x[1], x[2]]) else { return f64::INFINITY };
             // The cheap reject first: it costs a fraction of a run.
-            if let Some(k) = fr.exceeds(g, &options, peaks, witness) {
+            if let Some(k) = fr.exceeds_refined(g, &options, peaks, witness) {
                 witness = k;
                 return f64::INFINITY;
             }
