@@ -462,9 +462,24 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
     let dt = match (a.dt, data_dt) {
         (Some(dt), _) => check_dt(dt)?,
         (None, Some(dt)) => dt,
-        (None, None) => sampling_for(t, tf.dead_time())
-            .map(|(dt, _)| dt)
-            .or_else(|e| fail("--dt", "(default)", format!("{e}; give --dt SECONDS and --samples N")))?,
+        (None, None) => sampling_for(t, tf.dead_time()).map(|(dt, _)| dt).or_else(|e| {
+            let theta = tf.dead_time();
+            if theta > 0.0 && theta < t / 40.0 {
+                // The default Δt shrank to the dead time: the dead time is the cause.
+                fail(
+                    "--delay",
+                    num(theta),
+                    format!(
+                        "a dead time this short against the plant's time scale (T = {} s) shrinks the default \
+                         sampling (T/40, shortened to divide the dead time) until the run's {e}; give --dt SECONDS \
+                         and --samples N, or leave out a dead time shorter than the sampling interval",
+                        num(t)
+                    ),
+                )
+            } else {
+                fail("--dt", "(default)", format!("{e}; give --dt SECONDS and --samples N"))
+            }
+        })?,
     };
     let default_run = (20.0 * t / dt).round();
     let samples = match a.samples {
@@ -505,6 +520,14 @@ fn plant(a: &LoopArgs) -> Result<Plant, Failure> {
                 num(t / 40.0)
             ));
         }
+    }
+    if let Some(t) = a.tf.as_deref().filter(|t| tf_parse::bare_sum_beside_slash(t)) {
+        warnings.push(format!(
+            "--tf {t:?} reads as ({})/({}): NUM/DEN divides the whole of one side by the whole of the other; \
+             parenthesise each side to say so, or write the sum you mean over one denominator",
+            tf_parse::poly_text(tf.numerator()),
+            tf_parse::poly_text(tf.denominator())
+        ));
     }
     Ok(Plant { tf, fits, dt, samples, t, warnings, source })
 }
@@ -1053,16 +1076,27 @@ fn print_rules(rules: &[serde_json::Value]) {
     }
 }
 
+/// Whether a fit explains enough of the response to be a model at all
+/// ([`pid_tune::identify::MIN_R_SQUARED`]); the others are listed, flagged, for comparison.
+fn is_model(f: &Fit) -> bool {
+    f.r_squared >= pid_tune::identify::MIN_R_SQUARED
+}
+
 fn fits_json(fits: &[Fit]) -> Vec<serde_json::Value> {
     fits.iter()
-        .map(|f| json!({"model": f.model.name(), "params": model_json(&f.model), "rmse": f.rmse, "r_squared": f.r_squared}))
+        .map(|f| {
+            json!({"model": f.model.name(), "params": model_json(&f.model), "rmse": f.rmse, "r_squared": f.r_squared,
+                   "is_model": is_model(f)})
+        })
         .collect()
 }
 
 fn print_fits(fits: &[Fit]) {
     for f in fits {
+        let flag =
+            if is_model(f) { "" } else { "  ✗ not a model (R² below 0.5: explains less than half the response)" };
         out!(
-            "{:<12} rmse {:>10.6}  R² {:>8.5}  {}",
+            "{:<12} rmse {:>10.6}  R² {:>8.5}  {}{flag}",
             f.model.name(),
             f.rmse,
             f.r_squared,

@@ -215,9 +215,78 @@ pub(crate) fn parse(text: &str) -> Result<(Vec<f64>, Vec<f64>), ParseError> {
     Ok((descending(num), descending(den)))
 }
 
+/// A polynomial (coefficients in descending powers of `s`) as the grammar writes it:
+/// `[25, 10, 1]` is `25s^2+10s+1`.
+pub(crate) fn poly_text(coefficients: &[f64]) -> String {
+    let n = coefficients.len();
+    let mut out = String::new();
+    for (k, &c) in coefficients.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+        let power = n - 1 - k;
+        let sign = if c < 0.0 {
+            "-"
+        } else if out.is_empty() {
+            ""
+        } else {
+            "+"
+        };
+        let size = c.abs();
+        let coefficient = if size == 1.0 && power > 0 { String::new() } else { format!("{size}") };
+        let variable = match power {
+            0 => String::new(),
+            1 => "s".into(),
+            p => format!("s^{p}"),
+        };
+        out += &format!("{sign}{coefficient}{variable}");
+    }
+    if out.is_empty() { "0".into() } else { out }
+}
+
+/// Whether `"NUM/DEN"` has a sum outside parentheses on either side of its `/` (`"1/s+1"`,
+/// `"s+1/s+2"`): the grammar divides the whole of one side by the whole of the other, which is
+/// not how such a text reads as arithmetic. The parse stands; the caller warns.
+pub(crate) fn bare_sum_beside_slash(text: &str) -> bool {
+    let chars: Vec<char> = text.chars().filter(|c| !c.is_whitespace()).collect();
+    let mut depth = 0i32;
+    let Some(slash) = chars.iter().position(|&c| {
+        depth += i32::from(c == '(') - i32::from(c == ')');
+        c == '/' && depth == 0
+    }) else {
+        return false;
+    };
+    let bare_sum = |side: &[char]| {
+        let mut depth = 0i32;
+        side.iter().enumerate().any(|(k, &c)| {
+            depth += i32::from(c == '(') - i32::from(c == ')');
+            // A sign after the first character, outside parentheses, that is no exponent's.
+            let exponent = k >= 2 && matches!(side[k - 1], 'e' | 'E') && side[k - 2].is_ascii_digit();
+            matches!(c, '+' | '-') && depth == 0 && k > 0 && !exponent
+        })
+    };
+    bare_sum(&chars[..slash]) || bare_sum(&chars[slash + 1..])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_polynomial_prints_as_the_grammar_reads_it() {
+        for t in ["25s^2+10s+1", "-0.5s+1", "s^3-2s", "3", "-s^2+s-1"] {
+            let (n, _) = parse(t).unwrap();
+            assert_eq!(poly_text(&n), t);
+            assert_eq!(parse(&poly_text(&n)).unwrap().0, n);
+        }
+    }
+
+    #[test]
+    fn a_sum_outside_parentheses_beside_the_slash_is_flagged() {
+        for t in ["1/s+1", "s+1/s+2", "2 - s/(s+1)", "1/2s-1"] {
+            assert!(bare_sum_beside_slash(t), "{t}");
+        }
+        for t in ["1/(s+1)", "(1-0.5s)/(s+1)^3", "0.3/(25s^2+10s+1)", "1e-3/(s+1)", "-2/(s+1)", "s+1", "2.5e+3/(s+1)"] {
+            assert!(!bare_sum_beside_slash(t), "{t}");
+        }
+    }
 
     #[test]
     fn the_issues_examples_parse_to_their_expansions() {

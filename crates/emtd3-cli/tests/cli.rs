@@ -489,3 +489,37 @@ fn answers_no_engineer_should_commission_are_flagged_and_absurd_numbers_print_sh
     assert_eq!(code, Some(2));
     assert!(err.contains("model order") && !err.contains("smaller --dt"), "{err}");
 }
+
+#[test]
+fn what_a_careless_input_means_is_said_where_it_is_given() {
+    let stderr = |args: &[&str]| {
+        let out = emtd3(args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
+    };
+    // A dead time far below the plant's time scale: the default sampling shrinks to it, and the
+    // error names --delay, not --dt.
+    let (code, err, _) = stderr(&["optimum", "--tf", "1/(s+1)", "--delay", "1e-300"]);
+    assert_eq!(code, Some(2));
+    assert!(err.starts_with("error: --delay 1e-300") && err.contains("2e301"), "{err}");
+    // "1/s+1" is the grammar's 1/(s+1): it runs, and says how it read it.
+    let (code, err, _) = stderr(&["margins", "--tf", "1/s+1", "--kp", "1", "--ti", "1", "--td", "0"]);
+    assert_eq!(code, Some(0));
+    assert!(err.contains("reads as (1)/(s+1)"), "{err}");
+    let (_, err, _) = stderr(&["margins", "--tf", "1/(s+1)", "--kp", "1", "--ti", "1", "--td", "0"]);
+    assert!(!err.contains("reads as"), "{err}");
+    // A fit that explains less than half the response is listed as no model.
+    let (code, _, out) = stderr(&["identify", "--step-data", "data/bump.csv"]);
+    assert_eq!(code, Some(0));
+    let flagged: Vec<&str> = out.lines().filter(|l| l.contains("not a model")).collect();
+    assert_eq!(flagged.len(), 1, "{out}");
+    assert!(flagged[0].starts_with("integrating"), "{out}");
+    // Gains too small for four decimals print in scientific notation, a spec bound short.
+    let (_, _, out) = stderr(&["margins", "--tf", "1/(s+1)", "--kp", "1e-300", "--ti", "1", "--td", "-0"]);
+    assert!(out.contains("Kp = 1.0000e-300") && out.contains("τD = 0.0000 s"), "{out}");
+    let (_, _, out) = stderr(&["optimum", "--tf", "1/(s+1)", "--ms", "1e300", "--grid-points", "512"]);
+    assert!(out.contains("Ms <= 1.0000e300") && out.lines().all(|l| l.len() < 200), "{out}");
+}

@@ -64,9 +64,18 @@ pub(crate) fn check_shape(context: &'static str, rows: usize, cols: usize, er: u
     }
 }
 
-/// A number as an error message prints it: whole numbers below 10¹⁶ as integers, every other
-/// value in Rust's shortest round-trip form with an exponent where that is shorter (`1e300`, not
-/// three hundred digits).
+/// A number as an error message prints it: whole numbers below 10¹⁶ as integers; from 10¹⁶ up
+/// and below 10⁻⁶, six significant digits with an exponent (`1e300`, `1.84467e19`, not three
+/// hundred or seventeen digits); every other value in Rust's shortest round-trip form.
 pub(crate) fn short(v: &f64) -> String {
-    if v.fract() == 0.0 && v.abs() < 1e16 { format!("{v}") } else { format!("{v:?}") }
+    if v.fract() == 0.0 && v.abs() < 1e16 {
+        format!("{v}")
+    } else if v.is_finite() && (v.abs() >= 1e16 || (*v != 0.0 && v.abs() < 1e-6)) {
+        // Six significant digits at most: at such sizes the size is the message.
+        let s = format!("{v:.5e}");
+        let (mantissa, exponent) = s.split_once('e').unwrap_or((&s, "0"));
+        format!("{}e{exponent}", mantissa.trim_end_matches('0').trim_end_matches('.'))
+    } else {
+        format!("{v:?}")
+    }
 }

@@ -93,7 +93,8 @@ impl Gains {
         if ti.is_nan() || ti <= 0.0 {
             return Err(PlantError::InvalidIntegralTime { value: ti });
         }
-        let g = Self { kp, ti, td };
+        // `−0` is 0 (so that it prints and serialises as 0).
+        let g = Self { kp: kp + 0.0, ti, td: td + 0.0 };
         non_negative("ki = kp/ti", g.ki())?;
         non_negative("kd = kp*td", g.kd())?;
         for (name, v) in [("kp", kp), ("td", td), ("ki = kp/ti", g.ki()), ("kd = kp*td", g.kd())] {
@@ -160,6 +161,36 @@ impl Gains {
 impl fmt::Display for Gains {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let p = f.precision().unwrap_or(4);
-        write!(f, "Kp = {:.p$}, τI = {:.p$} s, τD = {:.p$} s", self.kp, self.ti, self.td)
+        // Fixed to `p` decimals, unless that would print a nonzero value as 0 or take more
+        // than nine digits before the point: then in scientific notation.
+        let num = |v: f64| {
+            if v != 0.0 && (v.abs() < 0.5 * 10f64.powi(-(p as i32)) || v.abs() >= 1e9) {
+                format!("{v:.p$e}")
+            } else {
+                format!("{v:.p$}")
+            }
+        };
+        write!(f, "Kp = {}, τI = {} s, τD = {} s", num(self.kp), num(self.ti), num(self.td))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_never_prints_a_nonzero_gain_as_zero_nor_a_negative_zero() {
+        let tiny = Gains::new(1e-300, 2.5, 3e-7).unwrap();
+        assert_eq!(format!("{tiny}"), "Kp = 1.0000e-300, τI = 2.5000 s, τD = 3.0000e-7 s");
+        assert_eq!(format!("{tiny:.2}"), "Kp = 1.00e-300, τI = 2.50 s, τD = 3.00e-7 s");
+        let huge = Gains::new(2e11, 1e10, 0.0).unwrap();
+        assert_eq!(format!("{huge}"), "Kp = 2.0000e11, τI = 1.0000e10 s, τD = 0.0000 s");
+        let zero = Gains::new(-0.0, 1.0, -0.0).unwrap();
+        assert_eq!(format!("{zero}"), "Kp = 0.0000, τI = 1.0000 s, τD = 0.0000 s");
+        assert!(zero.kp().is_sign_positive() && zero.td().is_sign_positive());
+        assert_eq!(
+            format!("{}", Gains::new(1.23456, 10.0, 0.5).unwrap()),
+            "Kp = 1.2346, τI = 10.0000 s, τD = 0.5000 s"
+        );
     }
 }

@@ -429,19 +429,19 @@ impl fmt::Display for Spec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut parts = Vec::new();
         if let Some(v) = self.ms {
-            parts.push(format!("Ms <= {v}"));
+            parts.push(format!("Ms <= {}", short(v)));
         }
         if let Some(v) = self.mt {
-            parts.push(format!("Mt <= {v}"));
+            parts.push(format!("Mt <= {}", short(v)));
         }
         if let Some(v) = self.gm {
-            parts.push(format!("GM >= {v}"));
+            parts.push(format!("GM >= {}", short(v)));
         }
         if let Some(v) = self.pm {
-            parts.push(format!("PM >= {v} deg"));
+            parts.push(format!("PM >= {} deg", short(v)));
         }
         if let Some(v) = self.mks {
-            parts.push(format!("Mks <= {v}"));
+            parts.push(format!("Mks <= {}", short(v)));
         }
         if parts.is_empty() { f.write_str("stable") } else { f.write_str(&parts.join(", ")) }
     }

@@ -199,7 +199,7 @@ fn messages_name_the_real_cause() {
     }
     // Numbers print short: no 300 digits, no 20-digit usize::MAX.
     let e = TuneError::TooLarge { what: "budget", value: usize::MAX as f64, max: MAX_BUDGET };
-    assert_eq!(e.to_string(), "budget = 1.8446744073709552e19 is too large: at most 1000000");
+    assert_eq!(e.to_string(), "budget = 1.84467e19 is too large: at most 1000000");
     let e = TuneError::InvalidParameter { name: "x", value: 1e300, expected: "small" };
     assert_eq!(e.to_string(), "parameter x = 1e300 is invalid: expected small");
 }

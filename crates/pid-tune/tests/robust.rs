@@ -261,3 +261,11 @@ fn an_objective_that_diverges_everywhere_is_no_stable_gains_not_a_spec() {
     };
     assert!(matches!(find_constrained_optimum(&lp, &small_box(), &search), Err(TuneError::NoStableGains { .. })));
 }
+
+#[test]
+fn a_spec_prints_its_bounds_short_whatever_their_size() {
+    let spec = Spec::none().with_ms(1e300).unwrap().with_pm(45.0).unwrap();
+    assert_eq!(spec.to_string(), "Ms <= 1.0000e300, PM >= 45 deg");
+    assert_eq!(Spec::balanced().to_string(), "Ms <= 1.6");
+    assert_eq!(Spec::none().to_string(), "stable");
+}
