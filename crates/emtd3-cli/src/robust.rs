@@ -1,5 +1,5 @@
-//! Robustness on the command line: the spec and objective flags, every gain's margins, and the
-//! `margins` and `tradeoff` commands.
+//! Robustness on the command line: the spec and objective flags, every gain's margins (printed
+//! and plotted), `optimum` under a spec and the `tradeoff` command.
 
 use std::time::Instant;
 
@@ -11,7 +11,8 @@ use pid_tune::{
 };
 use serde_json::json;
 
-use crate::{Failure, LoopArgs, fail, num};
+use crate::cli::LoopArgs;
+use crate::setup::{Failure, fail, num};
 
 /// What a search minimises (`--objective`).
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -206,7 +207,7 @@ pub(crate) struct RuleRows {
 }
 
 impl RuleRows {
-    pub(crate) fn new(r: &RobustArgs, a: &LoopArgs, p: &crate::Plant, lp: &ClosedLoop) -> Result<Self, Failure> {
+    pub(crate) fn new(r: &RobustArgs, a: &LoopArgs, p: &crate::setup::Plant, lp: &ClosedLoop) -> Result<Self, Failure> {
         let (spec, objective) = (r.spec()?, r.objective(default_load(a, p))?);
         let evaluator = objective.evaluator(lp).or_else(|e| fail("--load", "", e))?;
         Ok(Self { objective, spec, evaluator })
@@ -232,9 +233,11 @@ impl RuleRows {
 
 /// The default load step: the steady input the setpoint needs (`u₁`, the actuator rule's unit).
 /// `None` at `--setpoint 0`, where there is no such input.
-fn default_load(a: &LoopArgs, p: &crate::Plant) -> Option<f64> {
+fn default_load(a: &LoopArgs, p: &crate::setup::Plant) -> Option<f64> {
     let setpoint = a.setpoint.unwrap_or(1.0);
-    (setpoint != 0.0).then(|| crate::steady_input(p, setpoint)).filter(|u| u.is_finite() && *u > f64::MIN_POSITIVE)
+    (setpoint != 0.0)
+        .then(|| crate::setup::steady_input(p, setpoint))
+        .filter(|u| u.is_finite() && *u > f64::MIN_POSITIVE)
 }
 
 /// Why a constrained search failed, as the flag to change.
@@ -254,13 +257,16 @@ fn search_failure<T>(spec: Spec, grid_points: usize, e: TuneError) -> Result<T, 
 
 /// The classical rules' gains on the plant (its model), and SIMC tuned to the spec's `Ms`: the
 /// constrained search's seeds, so that its answer is never worse than a rule that meets the spec.
-fn rule_seeds(p: &crate::Plant, lp: &ClosedLoop, spec: Spec) -> Vec<Gains> {
+fn rule_seeds(p: &crate::setup::Plant, lp: &ClosedLoop, spec: Spec) -> Vec<Gains> {
     use pid_tune::tuning::Rule;
     // The very gains `emtd3 rules` prints.
-    let mut seeds: Vec<Gains> =
-        Rule::ALL.iter().filter_map(|&r| crate::rule_model(p, r).and_then(|m| r.gains(&m)).ok()).collect();
+    let mut seeds: Vec<Gains> = Rule::ALL
+        .iter()
+        .filter_map(|&r| crate::commands::rules::rule_model(p, r).and_then(|m| r.gains(&m)).ok())
+        .collect();
     if let Some(ms) = spec.ms()
-        && let Ok(s) = crate::rule_model(p, Rule::Simc { tau_c: None }).and_then(|m| pid_tune::simc_for_ms(lp, &m, ms))
+        && let Ok(s) = crate::commands::rules::rule_model(p, Rule::Simc { tau_c: None })
+            .and_then(|m| pid_tune::simc_for_ms(lp, &m, ms))
     {
         seeds.push(s.gains);
     }
@@ -270,13 +276,13 @@ fn rule_seeds(p: &crate::Plant, lp: &ClosedLoop, spec: Spec) -> Vec<Gains> {
 /// `emtd3 optimum` but for the paper's problem.
 pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Option<usize>) -> Result<(), Failure> {
     let grid_points = grid_points.unwrap_or(40_000);
-    let p = crate::plant(a)?;
-    let mut lp = crate::closed_loop(a, &p)?;
-    let b = crate::gain_box(a, &p)?;
+    let p = crate::setup::plant(a)?;
+    let mut lp = crate::setup::closed_loop(a, &p)?;
+    let b = crate::setup::gain_box(a, &p)?;
     let (spec, objective) = (r.spec()?, r.objective(default_load(a, &p))?);
     let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
     let start = Instant::now();
-    let spinner = crate::spinner(a.json, format!("searching {grid_points} grid points under {spec}"));
+    let spinner = crate::setup::spinner(a.json, format!("searching {grid_points} grid points under {spec}"));
     let seeds = rule_seeds(&p, &lp, spec);
     let opt = find_constrained_optimum_from(&lp, &b, &search, &seeds);
     spinner.finish_and_clear();
@@ -285,19 +291,19 @@ pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Opt
     if opt.gains.kp() == 0.0 {
         eprintln!("warning: the best gains under {spec} are Kp = 0, no control at all: loosen the spec or widen --box");
     } else {
-        crate::warn_edges(&b, opt.gains);
+        crate::setup::warn_edges(&b, opt.gains);
     }
     let mut v = optimum_json(&opt, objective, spec);
     v["seconds"] = json!(seconds);
     // Whether a rule's gains beat every grid point (the polish then ran from both).
     v["seed_beat_grid"] = json!(opt.seed.is_some());
     v["box"] = json!({"low": b.low(), "high": b.high()});
-    v["at_box_edge"] = json!(crate::box_edges(&b, opt.gains));
+    v["at_box_edge"] = json!(crate::setup::box_edges(&b, opt.gains));
     v["dt"] = json!(lp.dt());
     v["samples"] = json!(lp.horizon());
-    crate::print(a.json, v, || {
-        out!("{}", crate::loop_line(&lp));
-        out!("{}", crate::box_line(&b));
+    crate::setup::print(a.json, v, || {
+        out!("{}", crate::setup::loop_line(&lp));
+        out!("{}", crate::setup::box_line(&b));
         out!("spec      {spec}");
         out!("optimum   {:.4}", opt.gains);
         out!("{:<9} {:.6}  (integral, × Δt)", objective.name(), opt.value);
@@ -312,7 +318,7 @@ pub(crate) fn constrained_optimum(a: &LoopArgs, r: &RobustArgs, grid_points: Opt
             opt.margin_evaluations
         );
     });
-    crate::plot(a, &mut lp, &[("optimum", opt.gains)])
+    crate::setup::plot(a, &mut lp, &[("optimum", opt.gains)])
 }
 
 /// `emtd3 tradeoff`.
@@ -327,16 +333,16 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
     if ms_values.is_empty() || ms_values.len() > 64 {
         return fail("--ms-values", ms_values.len(), "from 1 to 64 Ms bounds");
     }
-    let p = crate::plant(a)?;
-    let lp = crate::closed_loop(a, &p)?;
-    let b = crate::gain_box(a, &p)?;
+    let p = crate::setup::plant(a)?;
+    let lp = crate::setup::closed_loop(a, &p)?;
+    let b = crate::setup::gain_box(a, &p)?;
     let (spec, objective) = (r.spec()?, r.objective(default_load(a, &p))?);
     for &ms in ms_values {
         spec.with_ms(ms).or_else(|e| fail("--ms-values", num(ms), e))?;
     }
     let search = ConstrainedSearch { grid: Grid::Points(grid_points), ..ConstrainedSearch::new(objective, spec) };
     let spinner =
-        crate::spinner(a.json, format!("{} constrained optima of {grid_points} grid points", ms_values.len()));
+        crate::setup::spinner(a.json, format!("{} constrained optima of {grid_points} grid points", ms_values.len()));
     // Each bound's search seeded with the rules and SIMC tuned to it (see `rule_seeds`).
     let mut curve = Vec::with_capacity(ms_values.len());
     for &ms in ms_values {
@@ -383,8 +389,8 @@ pub(crate) fn tradeoff(a: &LoopArgs, r: &RobustArgs, ms_values: &[f64], grid_poi
             None => json!({"ms_bound": pt.ms_bound, "error": "no grid point meets the spec"}),
         })
         .collect();
-    crate::print(a.json, json!({"objective": objective.name(), "curve": rows, "dt": lp.dt()}), || {
-        out!("{}", crate::loop_line(&lp));
+    crate::setup::print(a.json, json!({"objective": objective.name(), "curve": rows, "dt": lp.dt()}), || {
+        out!("{}", crate::setup::loop_line(&lp));
         out!("objective {objective}");
         out!(
             "{:>8} {:>12} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7}",
