@@ -382,8 +382,8 @@ impl FrequencyResponse {
 
     /// [`FrequencyResponse::exceeds`], and beyond the grid where it matters: each stretch of the
     /// grid where a bounded peak comes within [`NEAR_BOUND`] (1 %) of its bound has its local
-    /// maxima refined between their grid neighbours, as [`FrequencyResponse::margins`] refines
-    /// them. `Some(k)`: the loop breaks a bound at grid frequency `k` or within one grid step of
+    /// maxima looked at between their grid neighbours (refined as [`FrequencyResponse::margins`]
+    /// refines them where the parabola through the grid values could reach the bound). `Some(k)`: the loop breaks a bound at grid frequency `k` or within one grid step of
     /// it; like `exceeds`' answer, it is exact. `None`: no grid frequency breaks a bound and no
     /// refined peak near one does. A peak that rises between two grid frequencies by more than
     /// 1 % above both (a resonance sharper than the grid resolves), or by more than
