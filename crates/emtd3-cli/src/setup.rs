@@ -300,6 +300,21 @@ pub(crate) fn closed_loop(a: &LoopArgs, p: &Plant) -> Result<ClosedLoop, Failure
     for w in &p.warnings {
         eprintln!("warning: {w}");
     }
+    // A stable, non-integrating plant holds the setpoint only at the input y_sp/K.
+    let k = tf_gain(&p.tf);
+    let integrating = p.tf.denominator().last() == Some(&0.0);
+    let needed = setpoint / k;
+    if !integrating && k.is_finite() && k > 0.0 && !(u_min..=u_max).contains(&needed) {
+        eprintln!(
+            "warning: the setpoint {} needs a steady input of {} (y_sp/K, K = {}), outside the actuator's range [{}, \
+             {}] (--u-min/--u-max): no controller holds it, and every objective includes the offset that remains",
+            num(setpoint),
+            num(needed),
+            num(k),
+            num(u_min),
+            num(u_max)
+        );
+    }
     Ok(lp)
 }
 

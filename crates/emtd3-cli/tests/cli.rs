@@ -522,4 +522,21 @@ fn what_a_careless_input_means_is_said_where_it_is_given() {
     assert!(out.contains("Kp = 1.0000e-300") && out.contains("τD = 0.0000 s"), "{out}");
     let (_, _, out) = stderr(&["optimum", "--tf", "1/(s+1)", "--ms", "1e300", "--grid-points", "512"]);
     assert!(out.contains("Ms <= 1.0000e300") && out.lines().all(|l| l.len() < 200), "{out}");
+    // An actuator that cannot hold the setpoint, and relay levels the actuator clamps, are said;
+    // the defaults say neither, nor does an integrating plant (which needs no steady input).
+    let eval = ["evaluate", "--tf", "2/(s+1)", "--kp", "1", "--ti", "1", "--td", "0"];
+    let (code, err, _) = stderr(&[&eval[..], &["--u-max", "0.4"]].concat());
+    assert_eq!(code, Some(0));
+    assert!(err.contains("steady input of 0.5") && err.contains("--u-max"), "{err}");
+    let (_, err, _) = stderr(&eval);
+    assert!(!err.contains("steady input"), "{err}");
+    let (_, err, _) =
+        stderr(&["evaluate", "--tf", "1/(s(s+1))", "--kp", "1", "--ti", "10", "--td", "0", "--u-max", "0.1"]);
+    assert!(!err.contains("steady input"), "{err}");
+    let relay = ["identify", "--tf", "1/(s+1)^3", "--relay"];
+    let (code, err, _) = stderr(&[&relay[..], &["--relay-amplitude", "100", "--u-max", "2"]].concat());
+    assert_eq!(code, Some(0));
+    assert!(err.contains("clamped") && err.contains("levels -10 / 2"), "{err}");
+    let (_, err, _) = stderr(&relay);
+    assert!(!err.contains("clamped"), "{err}");
 }

@@ -72,6 +72,21 @@ pub(crate) fn relay_options(lp: &ClosedLoop, r: &RelayArgs) -> RelayOptions {
     o.hysteresis = r.hysteresis.unwrap_or(o.hysteresis);
     o.cycles = r.cycles.unwrap_or(o.cycles);
     o.max_samples = r.relay_max_samples.unwrap_or(o.max_samples);
+    // Levels the actuator clamps: the test runs, with another amplitude than the one asked for.
+    let (low, high) = (o.bias - o.amplitude, o.bias + o.amplitude);
+    let (u_min, u_max) = (lp.actuator().min(), lp.actuator().max());
+    if (r.relay_amplitude.is_some() || r.relay_bias.is_some()) && (low < u_min || high > u_max) {
+        eprintln!(
+            "warning: the relay's levels {} / {} (--relay-bias ± --relay-amplitude) pass the actuator's range [{}, {}] \
+             (--u-min/--u-max) and are clamped to it: the test runs at levels {} / {}",
+            num(low),
+            num(high),
+            num(u_min),
+            num(u_max),
+            num(low.clamp(u_min, u_max)),
+            num(high.clamp(u_min, u_max))
+        );
+    }
     o
 }
 
